@@ -1,0 +1,181 @@
+"""Dorsal striatum: habit action values Q(s, a), their temporal-difference rules, action choice.
+
+The Q table is an array of shape (n_states, 8). Three update rules (Huang et al. 2024, §2.3 and
+§3.2.3) share one step, ``Q(s,a) ← Q(s,a) + α·(target − Q(s,a))``:
+
+- Q-learning: ``target = r + γ·max_a' Q(s', a')``;
+- SARSA: ``target = r + γ·Q(s', a')`` with a' the action actually chosen next;
+- model-based (the paper's): ``target = r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')``, the expectation
+  taken over the hippocampal model (:func:`hcvstr.hippocampus.expected_max_next`).
+
+Maxima run over *choosable* actions only: an action that is never choosable in a state (a
+diagonal that would cut an obstacle's corner) is not an action there, and its entry holds −∞ so
+that it can neither inflate a maximum nor be chosen (a 0 there would beat every real move when
+moves cost). Terminal next states contribute 0.
+
+Action choice (Algorithm 1, lines 25–32): the greedy action with ties broken at random (from the
+rat's generator: with all-zero values an argmax that always takes the first index never explores
+its way to the goal), and the improved ε-greedy with the linearly decaying schedule
+``ε_k = ε_0 − (ε_0 − ε_f)·k/K``.
+"""
+
+from __future__ import annotations
+
+# framework
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "RULE_Q",
+    "RULE_SARSA",
+    "RULE_EXPECTED",
+    "epsilon_at",
+    "initial_values",
+    "max_q",
+    "td_update",
+    "greedy_ties",
+    "pick_tied",
+    "row_greedy_ties",
+    "row_pick_tied",
+    "argmax_random",
+    "epsilon_greedy",
+]
+
+#: Update rule codes used by the compiled episode loop.
+RULE_Q, RULE_SARSA, RULE_EXPECTED = 0, 1, 2
+
+
+def epsilon_at(k: int, n_episodes: int, epsilon_start: float, epsilon_final: float) -> float:
+    """The improved ε-greedy schedule: ε_k = ε_0 − (ε_0 − ε_f)·k/K.
+
+    Parameters
+    ----------
+    k : int
+        Episode index, 0-based.
+    n_episodes : int
+        K, the number of episodes of the whole run (all phases).
+    epsilon_start, epsilon_final : float
+        ε_0 and ε_f.
+
+    Examples
+    --------
+    >>> epsilon_at(0, 100, 0.5, 0.01), epsilon_at(50, 100, 0.5, 0.01)
+    (0.5, 0.255)
+    """
+    if n_episodes <= 0:
+        return float(epsilon_start)
+    return float(epsilon_start - (epsilon_start - epsilon_final) * k / n_episodes)
+
+
+def initial_values(choosable: np.ndarray) -> np.ndarray:
+    """Zeros, with −∞ where an action is never choosable (same shape as ``choosable``)."""
+    return np.where(choosable, 0.0, -np.inf)
+
+
+@njit(cache=True)
+def max_q(Q, s):
+    """max_a Q[s, a] (never-choosable actions hold −∞, so they never win)."""
+    m = Q[s, 0]
+    for a in range(1, Q.shape[1]):
+        if Q[s, a] > m:
+            m = Q[s, a]
+    return m
+
+
+@njit(cache=True)
+def td_update(Q, s, a, target, alpha):
+    """Q[s, a] += α·(target − Q[s, a]); returns the TD error."""
+    delta = target - Q[s, a]
+    Q[s, a] += alpha * delta
+    return delta
+
+
+@njit(cache=True)
+def greedy_ties(values, valid):
+    """First index of the largest valid entry, how many valid entries tie for it, and its value.
+
+    Returns ``(index, n_ties, best)``; ``(-1, 0, -inf)`` if nothing is valid. Ties are broken by
+    :func:`pick_tied` with a uniform draw made by the caller, so the helpers stay free of the
+    generator (passing a Generator into helpers in the hot loop costs reference counting).
+    """
+    best = -np.inf
+    arg = -1
+    n = 0
+    for i in range(values.shape[0]):
+        if not valid[i]:
+            continue
+        v = values[i]
+        if arg < 0 or v > best:
+            best = v
+            arg = i
+            n = 1
+        elif v == best:
+            n += 1
+    return arg, n, best
+
+
+@njit(cache=True)
+def pick_tied(values, valid, best, j):
+    """The j-th (0-based) valid index whose value equals ``best``."""
+    for i in range(values.shape[0]):
+        if valid[i] and values[i] == best:
+            if j == 0:
+                return i
+            j -= 1
+    return -1
+
+
+@njit(cache=True)
+def row_greedy_ties(V, s, exclude):
+    """:func:`greedy_ties` over row s of V, skipping one action (-1: none) and −∞ entries."""
+    best = -np.inf
+    arg = -1
+    n = 0
+    for a in range(V.shape[1]):
+        v = V[s, a]
+        if a == exclude or v == -np.inf:
+            continue
+        if arg < 0 or v > best:
+            best = v
+            arg = a
+            n = 1
+        elif v == best:
+            n += 1
+    return arg, n, best
+
+
+@njit(cache=True)
+def row_pick_tied(V, s, exclude, best, j):
+    """The j-th action of row s (skipping ``exclude``) whose value equals ``best``."""
+    for a in range(V.shape[1]):
+        if a != exclude and V[s, a] == best:
+            if j == 0:
+                return a
+            j -= 1
+    return -1
+
+
+@njit(cache=True)
+def argmax_random(values, valid, rng):
+    """Index of the largest valid entry, ties broken uniformly at random; -1 if none is valid."""
+    arg, n, best = greedy_ties(values, valid)
+    if n > 1:
+        arg = pick_tied(values, valid, best, int(rng.random() * n))
+    return arg
+
+
+@njit(cache=True)
+def epsilon_greedy(values, valid, epsilon, rng):
+    """With probability ε a uniformly random valid index, otherwise :func:`argmax_random`."""
+    if epsilon > 0.0 and rng.random() < epsilon:
+        n = 0
+        for i in range(valid.shape[0]):
+            if valid[i]:
+                n += 1
+        pick = int(rng.random() * n)
+        for i in range(valid.shape[0]):
+            if valid[i]:
+                if pick == 0:
+                    return i
+                pick -= 1
+    return argmax_random(values, valid, rng)

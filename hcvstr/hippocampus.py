@@ -1,0 +1,414 @@
+"""Hippocampus: place-cell map, count transition model, experience store and theta sweeps.
+
+- **Place cells.** One per free cell, with a Gaussian field of width ``place_field_sigma`` (cells);
+  :meth:`Hippocampus.activity` reads a position, or a sweep's theta sequence, out as population
+  activity, and :meth:`Hippocampus.decode` reads it back.
+- **Transition model** (Huang et al. 2024, §3.2.3): P(s'|s,a) = N(s,a,s') / Σ N(s,a,·). Moves are
+  local, so s' is indexed by its displacement slot (3×3 neighbourhood, :data:`~hcvstr.worlds.
+  STAY_SLOT` for a collision): memory is O(states × actions). With each outcome the model keeps
+  the last reward and whether it ended the episode.
+- **Experience store** for Dyna replay: every experienced (s, a) is appended once, so a replay draws
+  an experienced pair uniformly in O(1).
+- **Forward sweep** (Algorithm 1): depth 1 evaluates every choosable action a_i at s_t,
+  ``Q_i = V(s_t, a_i)``; each further depth j extends every branch by its greedy non-reversing
+  action a* at its predicted state, ``Q_i += γ^(j−1)·V(s_i^(j−1), a*)``, and moves it on to the
+  predicted successor. A branch stops growing when its (s, a) was never experienced. A branch
+  whose predicted step ends the episode is *absorbed*: at every further depth it adds again the
+  value of that last step (``sweep_terminal = "absorbing"``), so a branch through the goal is
+  compared fairly with branches that keep adding positive values along detours. After each depth
+  the ventral striatum's certainty decides whether to go on.
+
+A lesion silences a fraction of the place cells (``alive_cell``): transitions from or into a
+silenced cell are never encoded, so sweeps and replays through those states are lost; with every
+cell silenced there is no model at all.
+"""
+
+from __future__ import annotations
+
+# framework
+import numpy as np
+from numba import njit
+
+# hcvstr
+from .dorsal_striatum import initial_values, max_q, row_greedy_ties, row_pick_tied
+from .ventral_striatum import certainty, sweep_should_stop
+from .worlds import REVERSE, GridWorld
+
+__all__ = [
+    "Hippocampus",
+    "SUCCESSOR_MOST_PROBABLE",
+    "SUCCESSOR_SAMPLE",
+    "model_update",
+    "sample_slot",
+    "single_outcome",
+    "expected_max_next",
+    "sweep",
+]
+
+SUCCESSOR_MOST_PROBABLE, SUCCESSOR_SAMPLE = 0, 1
+
+
+# ----------------------------------------------------------------------------------------------
+# Compiled model functions
+# ----------------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def model_update(s, a, k, r, done, counts, total, best_slot, reward, done_m, r_hat,
+                 exp_pair, n_exp):
+    """Count one experienced transition (s, a) → slot k with reward r.
+
+    Updates N(s,a,k), the most probable slot, the last reward and terminal flag of that outcome,
+    the model's expected reward r̂(s,a) = Σ_k P(k|s,a)·R(s,a,k), and appends (s, a) to the
+    experience store the first time it is seen.
+    """
+    if total[s, a] == 0:
+        i = n_exp[0]
+        exp_pair[i] = s * 8 + a
+        n_exp[0] = i + 1
+    counts[s, a, k] += 1
+    total[s, a] += 1
+    reward[s, a, k] = r
+    done_m[s, a, k] = done
+    b = best_slot[s, a]
+    if b < 0 or counts[s, a, k] > counts[s, a, b]:
+        best_slot[s, a] = k
+    if counts[s, a, k] == total[s, a]:  # a single outcome so far
+        r_hat[s, a] = r
+    else:
+        acc = 0.0
+        for j in range(counts.shape[2]):
+            if counts[s, a, j] > 0:
+                acc += counts[s, a, j] * reward[s, a, j]
+        r_hat[s, a] = acc / total[s, a]
+
+
+@njit(cache=True)
+def sample_slot(s, a, counts, total, best_slot, u):
+    """Outcome slot k of (s, a) drawn with probability N(s,a,k)/N(s,a) using the uniform u.
+
+    Returns -1 if (s, a) is unknown. ``u`` is drawn by the caller (and only needed when (s, a)
+    has had more than one outcome: see :func:`single_outcome`).
+    """
+    n = total[s, a]
+    if n == 0:
+        return -1
+    b = best_slot[s, a]
+    if counts[s, a, b] == n:
+        return b
+    x = u * n
+    acc = 0.0
+    last = -1
+    for k in range(counts.shape[2]):
+        c = counts[s, a, k]
+        if c > 0:
+            last = k
+            acc += c
+            if x < acc:
+                return k
+    return last
+
+
+@njit(cache=True)
+def single_outcome(s, a, counts, total, best_slot):
+    """Whether (s, a) has been seen with one outcome only (always so in a static maze)."""
+    return counts[s, a, best_slot[s, a]] == total[s, a]
+
+
+@njit(cache=True)
+def expected_max_next(s, a, counts, total, best_slot, done_m, succ, Q):
+    """Σ_k P(k|s,a)·max_a' Q(s'_k, a'), terminal outcomes counting 0 (the model-based backup)."""
+    n = total[s, a]
+    b = best_slot[s, a]
+    if counts[s, a, b] == n:  # a single outcome (always so in a static maze)
+        return 0.0 if done_m[s, a, b] else max_q(Q, succ[s, b])
+    acc = 0.0
+    for k in range(counts.shape[2]):
+        c = counts[s, a, k]
+        if c > 0 and not done_m[s, a, k]:
+            acc += c * max_q(Q, succ[s, k])
+    return acc / n
+
+
+@njit(cache=True)
+def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbing,
+          max_depth, depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng, sums, branch):
+    """Algorithm 1's forward sweep from state ``s``.
+
+    Parameters
+    ----------
+    s : int
+        The current state s_t.
+    valid_now : ndarray of bool, shape (8,)
+        Actions choosable now (the branches).
+    V : ndarray, shape (n_states, 8)
+        The values the sweep accumulates: the dorsal striatum's Q, or the model's predicted
+        rewards when the dorsal striatum is lesioned. Never-choosable actions hold −∞, which is
+        the static action mask beyond depth 1.
+    succ, counts, total, best_slot, done_m
+        The hippocampal model (see :class:`Hippocampus`).
+    mode : int
+        How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
+    absorbing : bool
+        True: a branch whose predicted step ends the episode keeps adding, at every further
+        depth, the (discounted) value of that step, so that it is compared fairly with branches
+        still growing; False: it stops adding (the pitfall in which long detours out-sum the goal
+        when values are positive).
+    max_depth : int
+        Max_depth (>= 1).
+    depth_gamma : float
+        γ of the depth discount γ_j = γ^(j−1).
+    beta, sweep_cert_thr : float
+        Softmax inverse temperature and SweepCertThr.
+    gate : bool
+        Whether certainty may stop the sweep early (False: always to ``max_depth``).
+    vstr_on : bool
+        Whether the ventral striatum computes certainty at all (False: certainty is NaN).
+    rng : numpy.random.Generator
+        Breaks ties between equally valued actions.
+    sums : ndarray of float, shape (8,)
+        Output: branch sums Q_i.
+    branch : ndarray of int64, shape (8, max_depth)
+        Output: state of branch i after depth j+1 (-1 once the branch has stopped), i.e. the
+        theta sequence of each branch.
+
+    Returns
+    -------
+    depth : int
+        Depths evaluated (1 … max_depth; fewer when no branch can grow further).
+    cert_first : float
+        Certainty after depth 1 (NaN without ventral striatum).
+    cert : float
+        Certainty when the sweep stopped (NaN without ventral striatum).
+    """
+    cur = np.empty(8, dtype=np.int64)
+    prev = np.empty(8, dtype=np.int64)
+    absorb = np.full(8, np.nan)
+    for j in range(branch.shape[1]):
+        for i in range(8):
+            branch[i, j] = -1
+    growing = False
+    for i in range(8):
+        sums[i] = 0.0
+        cur[i] = -1
+        if not valid_now[i]:
+            continue
+        sums[i] = V[s, i]
+        prev[i] = i
+        k = best_slot[s, i]
+        if mode == SUCCESSOR_SAMPLE and k >= 0 and not single_outcome(s, i, counts, total,
+                                                                       best_slot):
+            k = sample_slot(s, i, counts, total, best_slot, rng.random())
+        if k < 0:
+            continue
+        branch[i, 0] = succ[s, k]
+        if done_m[s, i, k]:
+            if absorbing:
+                absorb[i] = V[s, i]
+                growing = True
+        else:
+            cur[i] = succ[s, k]
+            growing = True
+    cert = certainty(sums, valid_now, beta) if vstr_on else np.nan
+    cert_first = cert
+    depth = 1
+    discount = 1.0
+    while depth < max_depth and growing:
+        if gate and vstr_on and sweep_should_stop(cert, sweep_cert_thr):
+            break
+        depth += 1
+        discount *= depth_gamma
+        growing = False
+        for i in range(8):
+            if not np.isnan(absorb[i]):
+                sums[i] += discount * absorb[i]     # absorbed in a terminal state
+                branch[i, depth - 1] = branch[i, depth - 2]
+                growing = True
+                continue
+            x = cur[i]
+            if x < 0:
+                continue
+            rev = REVERSE[prev[i]]
+            a, n_ties, best = row_greedy_ties(V, x, rev)
+            if n_ties > 1:
+                a = row_pick_tied(V, x, rev, best, int(rng.random() * n_ties))
+            cur[i] = -1
+            if a < 0:
+                continue
+            sums[i] += discount * V[x, a]
+            prev[i] = a
+            k = best_slot[x, a]
+            if mode == SUCCESSOR_SAMPLE and k >= 0 and not single_outcome(x, a, counts, total,
+                                                                           best_slot):
+                k = sample_slot(x, a, counts, total, best_slot, rng.random())
+            if k < 0:
+                continue                             # never tried: the branch stops here
+            branch[i, depth - 1] = succ[x, k]
+            if done_m[x, a, k]:
+                if absorbing:
+                    absorb[i] = V[x, a]
+                    growing = True
+            else:
+                cur[i] = succ[x, k]
+                growing = True
+        if vstr_on:
+            cert = certainty(sums, valid_now, beta)
+    return depth, cert_first, cert
+
+
+# ----------------------------------------------------------------------------------------------
+# The hippocampus object
+# ----------------------------------------------------------------------------------------------
+
+class Hippocampus:
+    """Place-cell map, learned transition model and experience store of one rat.
+
+    Parameters
+    ----------
+    world : GridWorld
+        The maze whose free cells are the place cells.
+    place_field_sigma : float, default=1.0
+        Width of each place cell's Gaussian field (cells).
+    silenced : ndarray of bool, shape (n_cells,), optional
+        Place cells silenced by a lesion.
+
+    Attributes
+    ----------
+    counts : ndarray of int32, shape (n_states, 8, 9)
+        N(s, a, k): times action a in state s led to displacement slot k.
+    total : ndarray of int32, shape (n_states, 8)
+        N(s, a) = Σ_k N(s, a, k).
+    best_slot : ndarray of int64, shape (n_states, 8)
+        Most probable slot of (s, a); -1 if never tried.
+    reward : ndarray of float64, shape (n_states, 8, 9)
+        Last reward observed for each outcome.
+    done : ndarray of bool, shape (n_states, 8, 9)
+        Whether that outcome ended the episode.
+    r_hat : ndarray of float64, shape (n_states, 8)
+        The model's expected one-step reward Σ_k P(k|s,a)·R(s,a,k) (0 until tried; −∞ for
+        never-choosable actions).
+    exp_pair : ndarray of int64, shape (n_states * 8,)
+        The experience store: the first ``n_experienced`` entries are the experienced pairs,
+        encoded ``s * 8 + a``.
+    alive_cell : ndarray of bool, shape (n_cells,)
+        Place cells that are not silenced.
+    """
+
+    def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
+                 silenced: np.ndarray | None = None):
+        self.world = world
+        self.place_field_sigma = float(place_field_sigma)
+        ns = world.n_states
+        self.counts = np.zeros((ns, 8, 9), dtype=np.int32)
+        self.total = np.zeros((ns, 8), dtype=np.int32)
+        self.best_slot = np.full((ns, 8), -1, dtype=np.int64)
+        self.reward = np.zeros((ns, 8, 9), dtype=np.float64)
+        self.done = np.zeros((ns, 8, 9), dtype=np.bool_)
+        self.r_hat = initial_values(world.choosable)
+        self.exp_pair = np.zeros(ns * 8, dtype=np.int64)
+        self.n_exp = np.zeros(1, dtype=np.int64)
+        self.alive_cell = np.ones(world.n_cells, dtype=np.bool_)
+        if silenced is not None:
+            self.alive_cell[np.asarray(silenced, dtype=bool)] = False
+
+    @property
+    def n_experienced(self) -> int:
+        """Number of distinct experienced (s, a) pairs in the store."""
+        return int(self.n_exp[0])
+
+    # -- the model -------------------------------------------------------------------------------
+    def observe(self, s: int, a: int, s_next: int, r: float, done: bool) -> None:
+        """Encode one transition (a Python-level entry point; the episode loop is compiled)."""
+        w = self.world
+        c, c2 = s % w.n_cells, s_next % w.n_cells
+        if not (self.alive_cell[c] and self.alive_cell[c2]):
+            return
+        k = int(np.nonzero(w.succ[s] == s_next)[0][0])
+        model_update(s, a, k, float(r), bool(done), self.counts, self.total, self.best_slot,
+                     self.reward, self.done, self.r_hat, self.exp_pair, self.n_exp)
+
+    def transition_probabilities(self, s: int, a: int) -> dict[int, float]:
+        """P(s'|s,a) from the counts, as ``{s': p}`` (empty if (s, a) was never tried)."""
+        n = self.total[s, a]
+        if n == 0:
+            return {}
+        return {int(self.world.succ[s, k]): float(self.counts[s, a, k] / n)
+                for k in range(9) if self.counts[s, a, k] > 0}
+
+    def predicted_table(self) -> np.ndarray:
+        """Most probable successor of every (s, a), shape (n_states, 8); -1 where untried."""
+        k = self.best_slot
+        rows = np.arange(self.world.n_states)[:, None]
+        return np.where(k >= 0, self.world.succ[rows, np.maximum(k, 0)], -1)
+
+    def model_accuracy(self) -> float:
+        """Fraction of the experienced choosable (s, a) whose predicted successor is the true one.
+
+        Compares :meth:`predicted_table` with :meth:`GridWorld.transition_table` (static world).
+        """
+        true_next, _ = self.world.transition_table()
+        pred = self.predicted_table()
+        tried = (pred >= 0) & (true_next >= 0)
+        return float(np.mean(pred[tried] == true_next[tried])) if tried.any() else float("nan")
+
+    # -- place cells -----------------------------------------------------------------------------
+    def activity(self, cells) -> np.ndarray:
+        """Population activity of the place cells for each position in ``cells``.
+
+        Parameters
+        ----------
+        cells : int or sequence of int
+            Cell indices (e.g. a theta sequence); -1 entries give an all-zero row.
+
+        Returns
+        -------
+        ndarray, shape (len(cells), n_cells)
+            exp(−|x_i − x|² / (2σ_pf²)) for each place cell i; silenced cells are 0.
+        """
+        w = self.world
+        cells = np.atleast_1d(np.asarray(cells, dtype=np.int64))
+        ok = cells >= 0
+        cx = np.where(ok, w.cell_x[np.maximum(cells, 0)], 0)[:, None]
+        cy = np.where(ok, w.cell_y[np.maximum(cells, 0)], 0)[:, None]
+        d2 = (w.cell_x[None, :] - cx) ** 2 + (w.cell_y[None, :] - cy) ** 2
+        act = np.exp(-d2 / (2.0 * self.place_field_sigma ** 2))
+        act *= self.alive_cell[None, :]
+        act[~ok] = 0.0
+        return act
+
+    def decode(self, activity: np.ndarray) -> np.ndarray:
+        """Decode positions from population activity (activity-weighted mean of the fields).
+
+        Returns ``(x, y)`` per row, shape (n, 2); NaN where the activity is all zero.
+        """
+        act = np.atleast_2d(np.asarray(activity, dtype=float))
+        tot = act.sum(axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            xy = np.stack([act @ self.world.cell_x, act @ self.world.cell_y], axis=1) / tot
+        return xy
+
+    # -- the sweep (Python entry point) ------------------------------------------------------------
+    def sweep(self, s: int, V: np.ndarray, *, max_depth: int, depth_gamma: float, beta: float,
+              sweep_cert_thr: float, gate: bool = True, vstr_on: bool = True,
+              valid_now: np.ndarray | None = None, successor: str = "most-probable",
+              terminal: str = "absorbing", rng: np.random.Generator | None = None):
+        """Run one forward sweep from state ``s`` (see :func:`sweep`).
+
+        Returns
+        -------
+        dict
+            ``sums`` (8,), ``branch`` (8, max_depth) states, ``depth``, ``cert_first``, ``cert``.
+        """
+        rng = np.random.default_rng(0) if rng is None else rng
+        w = self.world
+        if valid_now is None:
+            valid_now = w.choosable[s].copy()
+        sums = np.zeros(8)
+        branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
+        mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
+        depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
+                             self.total, self.best_slot, self.done, mode, terminal == "absorbing",
+                             max(max_depth, 1), depth_gamma, beta, sweep_cert_thr, gate, vstr_on,
+                             rng, sums, branch)
+        return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
+                    cert=float(c))
+

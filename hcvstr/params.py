@@ -1,0 +1,283 @@
+"""Parameters as data, and the one error type that user input raises.
+
+Every model and world parameter is a field of a frozen dataclass whose metadata holds the paper's
+symbol, the units, a one-line meaning and a correct example. The same metadata drives validation
+(:func:`from_mapping`), the unknown-key "did you mean" message, and the parameter tables in
+``docs/model.md``.
+
+Examples
+--------
+>>> from hcvstr.params import AgentParams, from_mapping
+>>> p = from_mapping(AgentParams, {"alpha": 0.2, "max_depth": 6}, source="my.toml")
+>>> p.alpha, p.max_depth
+(0.2, 6)
+"""
+
+from __future__ import annotations
+
+# basic
+import dataclasses
+import difflib
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+__all__ = [
+    "ConfigError",
+    "AgentParams",
+    "RewardParams",
+    "from_mapping",
+    "describe",
+    "did_you_mean",
+]
+
+
+class ConfigError(ValueError):
+    """Bad user input: one line naming the source, the key and what was expected.
+
+    The command-line interface prints ``str(error)`` alone and exits with status 2, so the
+    message must stand on its own: ``"<source>: <key>: expected <what>, got <value> (e.g. <ex>)"``.
+    """
+
+
+def did_you_mean(word: str, candidates) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest candidate, or an empty string."""
+    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _p(default, *, symbol: str, units: str, doc: str, example: str, check: str, **kw):
+    """Declare one parameter: default plus the metadata used for docs and validation.
+
+    ``check`` is a small spec string: ``"float"``, ``"float>0"``, ``"float<0"``,
+    ``"float[0,1]"``, ``"float(0,1)"``, ``"int>=0"``, ``"int>0"``, ``"choice:a|b"``,
+    ``"float>0|none"``.
+    """
+    meta = dict(symbol=symbol, units=units, doc=doc, example=example, check=check, **kw)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class AgentParams:
+    """Learning and deliberation parameters shared by every agent preset.
+
+    One instance is shared by all presets in a comparison (the paper's "same parameter settings
+    for fairness"); a preset decides which mechanisms use which parameter.
+
+    Parameters
+    ----------
+    alpha : float, default=0.1
+        Learning rate α of every temporal-difference update (real and replayed).
+    gamma : float, default=0.9
+        Discount factor γ of the value updates.
+    epsilon_start, epsilon_final : float, default=0.5, 0.01
+        ε_0 and ε_f of the improved ε-greedy schedule ε_k = ε_0 − (ε_0 − ε_f)·k/K.
+    beta : float, default=1.0
+        Inverse temperature β of the ventral-striatal softmax (1 / units of Q).
+    max_depth : int, default=8
+        Max_depth: the deepest forward sweep, in steps.
+    sweep_cert_thr : float, default=0.2
+        SweepCertThr: certainty (p1 − p2) at which the sweep stops.
+    sweep_gamma : float or None, default=None
+        Base of the depth discount γ_j = sweep_gamma^(j−1); None uses ``gamma``.
+    sweep_successor : {"most-probable", "sample"}, default="most-probable"
+        How a sweep branch predicts its next state from the learned counts.
+    sweep_terminal : {"absorbing", "stop"}, default="absorbing"
+        Whether a branch that ends in a terminal state keeps adding the value of its last step
+        at every further depth (compared fairly), or stops adding.
+    n_plan : int, default=20
+        Dyna replays per real step (Dyna's n).
+    plan_cadence : {"auto", "per-step", "per-episode"}, default="auto"
+        When replays happen; ``"auto"`` is the preset's own (per-step for textbook Dyna-Q,
+        per-episode after reaching the goal for the paper's model).
+    place_field_sigma : float, default=1.0
+        Width (standard deviation, in cells) of each place cell's Gaussian field.
+    """
+
+    alpha: float = _p(0.1, symbol="α", units="1", check="float(0,1]", example="0.1",
+                      doc="learning rate of every TD update, real and replayed")
+    gamma: float = _p(0.9, symbol="γ", units="1", check="float[0,1)", example="0.9",
+                      doc="discount factor of the value updates")
+    epsilon_start: float = _p(0.5, symbol="ε_0", units="1", check="float[0,1]", example="0.5",
+                              doc="exploration probability at the first episode")
+    epsilon_final: float = _p(0.01, symbol="ε_f", units="1", check="float[0,1]", example="0.01",
+                              doc="exploration probability reached at the last episode")
+    beta: float = _p(1.0, symbol="β", units="1/Q", check="float>0", example="1.0",
+                     doc="inverse temperature of the ventral-striatal softmax")
+    max_depth: int = _p(8, symbol="Max_depth", units="steps", check="int>=0", example="8",
+                        doc="deepest forward sweep (0: no sweep, ε-greedy on Q(s_t, ·))")
+    sweep_cert_thr: float = _p(0.2, symbol="SweepCertThr", units="1", check="float[0,1]",
+                               example="0.2", doc="certainty p1 − p2 at which a sweep stops")
+    sweep_gamma: float | None = _p(None, symbol="γ_j = sweep_gamma^(j−1)", units="1",
+                                   check="float[0,1]|none", example="0.9",
+                                   doc="base of the depth discount of sweep branch sums; "
+                                       "unset: same as gamma")
+    sweep_successor: str = _p("most-probable", symbol="ŝ = argmax P(s'|s,a)", units="",
+                              check="choice:most-probable|sample", example='"most-probable"',
+                              doc="how a branch predicts its next state from the counts")
+    sweep_terminal: str = _p("absorbing", symbol="", units="", check="choice:absorbing|stop",
+                             example='"absorbing"',
+                             doc="a branch whose step ends the episode keeps adding that step's "
+                                 "value (absorbing) or stops adding")
+    n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
+                     doc="Dyna replays per real step of experience")
+    plan_cadence: str = _p("auto", symbol="", units="", example='"per-episode"',
+                           check="choice:auto|per-step|per-episode",
+                           doc="replay after every step, or after a rewarded episode "
+                               "(n_plan × its steps); auto: the preset's own")
+    place_field_sigma: float = _p(1.0, symbol="σ_pf", units="cells", check="float>0",
+                                  example="1.0", doc="width of each place cell's Gaussian field")
+
+    @property
+    def depth_gamma(self) -> float:
+        """Base of the sweep's depth discount (``sweep_gamma`` or ``gamma``)."""
+        return self.gamma if self.sweep_gamma is None else self.sweep_gamma
+
+
+@dataclass(frozen=True)
+class RewardParams:
+    """The world's reward function and episode length.
+
+    ``r = r_goal`` on entering the goal (the episode ends); ``r = r_obs`` on a collision (the
+    robot stays); otherwise ``r = r_0 + lam·exp(−d(s')²/(2·sigma²))`` (``reward_form =
+    "gaussian"``, the paper's) or ``r = r_0 + shaping_gamma·Φ(s') − Φ(s)`` with
+    ``Φ = lam·exp(−d²/(2·sigma²))`` (``"potential"``, Ng, Harada & Russell 1999).
+    """
+
+    r_goal: float = _p(10.0, symbol="R_goal", units="reward", check="float", example="10.0",
+                       doc="reward on entering the rewarded place (ends the episode)")
+    r_obs: float = _p(-1.0, symbol="R_obs", units="reward", check="float", example="-1.0",
+                      doc="reward of a collision with a wall or obstacle (the robot stays)")
+    r_0: float = _p(-0.1, symbol="R_0", units="reward", check="float", example="-0.1",
+                    doc="base reward of every other step (negative: every step costs)")
+    lam: float = _p(0.08, symbol="λ", units="reward", check="float", example="0.08",
+                    doc="amplitude of the Gaussian goal-distance term")
+    sigma: float | None = _p(None, symbol="σ", units="cells", check="float>0|none",
+                             example="10.0",
+                             doc="width of the Gaussian goal-distance term; unset: a third "
+                                 "of the maze's larger side")
+    reward_form: str = _p("gaussian", symbol="", units="", check="choice:gaussian|potential",
+                          example='"gaussian"',
+                          doc="paper's Gaussian term, or potential-based shaping of it")
+    shaping_gamma: float = _p(0.9, symbol="γ_Φ", units="1", check="float[0,1]", example="0.9",
+                              doc="γ of the potential-based form (set equal to the agent's gamma)")
+    r_wrong: float = _p(0.0, symbol="R_wrong", units="reward", check="float", example="0.0",
+                        doc="reward on entering a non-rewarded place that ends a single-choice "
+                            "trial")
+    max_steps: int = _p(500, symbol="", units="steps", check="int>0", example="500",
+                        doc="steps after which an episode is cut off")
+
+    def sigma_for(self, width: int, height: int) -> float:
+        """σ for a maze of this size (``sigma`` or a third of the larger side)."""
+        return float(self.sigma) if self.sigma is not None else max(width, height) / 3.0
+
+
+T = TypeVar("T")
+
+
+def _expected(check: str) -> str:
+    """Human wording of a check spec."""
+    parts = []
+    for c in check.split("|") if not check.startswith("choice:") else [check]:
+        if c == "none":
+            continue
+        if c.startswith("choice:"):
+            opts = c[len("choice:"):].split("|")
+            parts.append("one of " + ", ".join(f'"{o}"' for o in opts))
+        elif c.startswith("int"):
+            rest = c[3:]
+            parts.append("an integer" + (f" {rest}" if rest else ""))
+        elif c.startswith("float"):
+            rest = c[5:]
+            if rest.startswith(("[", "(")):
+                parts.append(f"a number in {rest}")
+            else:
+                parts.append("a number" + (f" {rest}" if rest else ""))
+    return " or ".join(parts)
+
+
+def _check_value(check: str, value: Any) -> bool:
+    """Whether ``value`` satisfies the check spec."""
+    if check.startswith("choice:"):
+        return isinstance(value, str) and value in check[len("choice:"):].split("|")
+    specs = check.split("|")
+    if value is None:
+        return "none" in specs
+    for spec in specs:
+        if spec.startswith("int"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                continue
+            rest = spec[3:]
+            if rest == "" or (rest == ">=0" and value >= 0) or (rest == ">0" and value > 0):
+                return True
+        elif spec.startswith("float"):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            v = float(value)
+            if not math.isfinite(v):
+                continue
+            rest = spec[5:]
+            if rest == "":
+                return True
+            if rest == ">0" and v > 0:
+                return True
+            if rest == "<0" and v < 0:
+                return True
+            if rest[:1] in "[(":
+                lo, hi = (float(x) for x in rest[1:-1].split(","))
+                ok_lo = v >= lo if rest[0] == "[" else v > lo
+                ok_hi = v <= hi if rest[-1] == "]" else v < hi
+                if ok_lo and ok_hi:
+                    return True
+    return False
+
+
+def from_mapping(cls: type[T], values: Mapping[str, Any] | None, *, source: str = "parameters",
+                 prefix: str = "") -> T:
+    """Build a parameter dataclass from a mapping, validating every key and value.
+
+    Parameters
+    ----------
+    cls : type
+        :class:`AgentParams` or :class:`RewardParams`.
+    values : mapping or None
+        User values by public name; missing keys take their documented defaults.
+    source : str
+        Where the values came from (a file name), for error messages.
+    prefix : str
+        Table name shown before each key in messages, e.g. ``"agent."``.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown key (with a suggestion) or a value of the wrong type or range.
+    """
+    values = dict(values or {})
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in fields:
+            msg = (f"{source}: {prefix}{key}: unknown parameter{did_you_mean(key, fields)}; "
+                   f"valid: {', '.join(fields)}")
+            raise ConfigError(msg)
+    kwargs = {}
+    for key, value in values.items():
+        meta = fields[key].metadata
+        if not _check_value(meta["check"], value):
+            msg = (f"{source}: {prefix}{key}: expected {_expected(meta['check'])}, "
+                   f"got {value!r} (e.g. {key} = {meta['example']})")
+            raise ConfigError(msg)
+        if meta["check"].startswith("float") and value is not None:
+            value = float(value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def describe(cls: type) -> list[dict[str, str]]:
+    """One row per parameter: name, symbol, default, units, meaning (for docs and ``--help``)."""
+    rows = []
+    for f in dataclasses.fields(cls):
+        m = f.metadata
+        rows.append(dict(name=f.name, symbol=m["symbol"], default=repr(f.default),
+                         units=m["units"], doc=m["doc"], expected=_expected(m["check"])))
+    return rows

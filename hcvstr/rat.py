@@ -1,0 +1,787 @@
+"""The rat: hippocampus, ventral and dorsal striatum wired into one agent, and its episode loop.
+
+Six presets share one :class:`~hcvstr.params.AgentParams` (the paper's "same parameter settings"):
+
+==================  =============  =====================  =========  ==========================
+preset              TD rule        action selection       certainty  Dyna replay
+==================  =============  =====================  =========  ==========================
+``sarsa``           SARSA          ε-greedy on Q(s_t, ·)  recorded   none
+``q-learning``      Q-learning     ε-greedy on Q(s_t, ·)  recorded   none
+``dyna-q``          Q-learning     ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step
+``vte-dyna-q``      model-based    sweep, stop when       gates the  ``n_plan`` × steps after
+                                   certain, else ε-greedy sweep      a rewarded episode
+``vte-no-certainty``model-based    sweep to Max_depth,    recorded   as ``vte-dyna-q``
+                                   then ε-greedy
+``no-sweep``        model-based    ε-greedy on Q(s_t, ·)  recorded   as ``vte-dyna-q``
+==================  =============  =====================  =========  ==========================
+
+**Lesions are one mechanism** (:meth:`Rat._wire`): a lesion silences an area's output at the
+single point where the areas are combined into the compiled loop's inputs.
+
+- ``hippocampus = f``: a random fraction f of the place cells is silenced; the model never encodes
+  a transition from or into a silenced cell, so sweeps and replays through those states are lost,
+  and the value update there falls back to the model-free sample backup. f = 1 leaves no model:
+  no sweep beyond depth 1 and no replay.
+- ``ventral_striatum``: no certainty signal (NaN): sweeps always run to ``max_depth``, then
+  ε-greedy.
+- ``dorsal_striatum``: no habit values: Q is never learned or replayed, and decisions (and sweeps)
+  are scored on the rewards the hippocampal model predicts, r̂(s, a), as in Stoianov et al. 2018.
+"""
+
+from __future__ import annotations
+
+# basic
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+# framework
+import numpy as np
+from numba import njit
+
+# hcvstr
+from .dorsal_striatum import (
+    RULE_EXPECTED,
+    RULE_Q,
+    RULE_SARSA,
+    argmax_random,
+    epsilon_at,
+    epsilon_greedy,
+    initial_values,
+    max_q,
+    td_update,
+)
+from .hippocampus import (
+    SUCCESSOR_MOST_PROBABLE,
+    SUCCESSOR_SAMPLE,
+    Hippocampus,
+    expected_max_next,
+    model_update,
+    sample_slot,
+    single_outcome,
+    sweep,
+)
+from .params import AgentParams, ConfigError, did_you_mean, from_mapping
+from .ventral_striatum import certainty
+from .worlds import (
+    ACTION_SLOT,
+    DX,
+    DY,
+    STAY_SLOT,
+    GridWorld,
+    advance_movers,
+    choosable_now,
+    resolve_move,
+    step_reward,
+)
+
+__all__ = ["Preset", "PRESETS", "Lesion", "Episode", "History", "Rat", "run_episode"]
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Which mechanisms an algorithm uses (its parameters come from :class:`AgentParams`)."""
+
+    name: str
+    rule: int
+    sweeps: bool
+    certainty_gates: bool
+    plans: bool
+    cadence: str
+    description: str
+
+
+PRESETS: dict[str, Preset] = {p.name: p for p in (
+    Preset("sarsa", RULE_SARSA, False, False, False, "per-step",
+           "SARSA with the decaying ε-greedy (model-free baseline)"),
+    Preset("q-learning", RULE_Q, False, False, False, "per-step",
+           "Q-learning with the decaying ε-greedy"),
+    Preset("dyna-q", RULE_Q, False, False, True, "per-step",
+           "textbook Dyna-Q: Q-learning plus n_plan model replays after every step"),
+    Preset("vte-dyna-q", RULE_EXPECTED, True, True, True, "per-episode",
+           "Huang et al. 2024: forward sweeps gated by ventral-striatal certainty, improved "
+           "ε-greedy, model-based backup, replay after a rewarded episode"),
+    Preset("vte-no-certainty", RULE_EXPECTED, True, False, True, "per-episode",
+           "the paper's model without certainty assessment: sweep to max_depth, then ε-greedy"),
+    Preset("no-sweep", RULE_EXPECTED, False, False, True, "per-episode",
+           "the paper's model with sweep depth 0: ε-greedy on Q(s_t, ·)"),
+)}
+
+
+@dataclass(frozen=True)
+class Lesion:
+    """Which brain areas are silenced.
+
+    Parameters
+    ----------
+    hippocampus : float, default=0.0
+        Fraction f in [0, 1] of place cells silenced (drawn from the rat's generator).
+    ventral_striatum : bool, default=False
+        Remove the certainty signal.
+    dorsal_striatum : bool, default=False
+        Remove the habit Q values.
+    """
+
+    hippocampus: float = 0.0
+    ventral_striatum: bool = False
+    dorsal_striatum: bool = False
+
+    @classmethod
+    def from_mapping(cls, m: Mapping | None, *, source: str = "lesion") -> Lesion:
+        """Build from ``{"hippocampus": 1.0}`` and the like, with clear errors."""
+        if m is None:
+            return cls()
+        if isinstance(m, Lesion):
+            return m
+        example = "lesion = { hippocampus = 1.0 }"
+        if not isinstance(m, Mapping):
+            raise ConfigError(f"{source}: expected a table of areas, got {m!r} (e.g. {example})")
+        names = ("hippocampus", "ventral_striatum", "dorsal_striatum")
+        kw = {}
+        for key, v in m.items():
+            if key not in names:
+                raise ConfigError(f"{source}.{key}: unknown area{did_you_mean(key, names)}; "
+                                  f"lesionable: {', '.join(names)} (e.g. {example})")
+            if key == "hippocampus":
+                ok = (not isinstance(v, bool) and isinstance(v, (int, float))
+                      and 0.0 <= float(v) <= 1.0)
+                if not ok:
+                    raise ConfigError(f"{source}.hippocampus: expected the fraction of place "
+                                      f"cells silenced, a number in [0, 1], got {v!r} "
+                                      f"(e.g. {example})")
+                kw[key] = float(v)
+            else:
+                if not (isinstance(v, bool) or v in (0, 1)):
+                    raise ConfigError(f"{source}.{key}: expected true or false, got {v!r} "
+                                      f"(e.g. lesion = {{ {key} = true }})")
+                kw[key] = bool(v)
+        return cls(**kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# The compiled episode loop
+# ----------------------------------------------------------------------------------------------
+
+# Indices into the summary vector the loop returns.
+S_STEPS, S_REACHED, S_RETURN, S_COLLISIONS, S_PATH, S_DEPTH_SUM, S_CERT_SUM, S_N_CERT, \
+    S_N_EVENTS, S_FIRST_PLACE, S_END_CELL, S_N_DELIB = range(12)
+N_SUMMARY = 12
+_SQRT2 = np.sqrt(2.0)
+
+
+@njit(cache=True)
+def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
+            counts, total, best_slot, done_m, sweeping, gate, vstr_on, mode, absorbing,
+            max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums, branch):
+    """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``."""
+    if has_movers:
+        choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
+    else:
+        for i in range(8):
+            valid[i] = choosable_cell[cell, i]
+    if sweeping:
+        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, done_m, mode,
+                             absorbing, max_depth, depth_gamma, beta, sweep_cert_thr, gate,
+                             vstr_on, rng, sums, branch)
+        if gate and vstr_on and c >= sweep_cert_thr:
+            a = argmax_random(sums, valid, rng)       # certain: the best branch's first action
+        else:
+            a = epsilon_greedy(sums, valid, epsilon, rng)   # still uncertain: improved ε-greedy
+        return a, depth, c1, c
+    for i in range(8):
+        sums[i] = V[s, i]
+    c1 = certainty(sums, valid, beta) if vstr_on else np.nan
+    return epsilon_greedy(sums, valid, epsilon, rng), 0, c1, c1
+
+
+@njit(cache=True)
+def _replay(n, rule, Q, succ, counts, total, best_slot, reward_m, done_m,
+            exp_pair, n_exp, alpha, gamma, rng):
+    """Dyna planning: n updates on uniformly drawn experienced (s, a) through the model."""
+    m = n_exp[0]
+    if m == 0:
+        return
+    for _ in range(n):
+        p = exp_pair[int(rng.random() * m)]
+        s = p >> 3
+        a = p & 7
+        k = best_slot[s, a]                        # re-live (s, a) in the model
+        if not single_outcome(s, a, counts, total, best_slot):
+            k = sample_slot(s, a, counts, total, best_slot, rng.random())
+        r = reward_m[s, a, k]
+        if rule == RULE_EXPECTED:
+            target = r + gamma * expected_max_next(s, a, counts, total, best_slot, done_m, succ,
+                                                   Q)
+        elif done_m[s, a, k]:
+            target = r
+        else:
+            target = r + gamma * max_q(Q, succ[s, k])
+        td_update(Q, s, a, target, alpha)
+
+
+@njit(cache=True)
+def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
+                mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+                start_cell, context, goal_cell, phi, terminal_r, place_id, choice_cells,
+                max_steps, r_obs, r_0, potential, shaping_gamma,
+                Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+                alive_cell,
+                rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
+                depth_gamma, beta, sweep_cert_thr, epsilon, n_plan, plan_per_step,
+                plan_per_episode, rng,
+                record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
+                rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
+                ev_action, ev_delib, out):
+    """Run one episode of one rat (Algorithm 2), mutating the rat's and the world's state.
+
+    The loop per step: Algorithm 1 chooses the action (and SARSA's previous update, which waits
+    for it, is applied); the decision is recorded; the obstacles move; the robot's move is
+    resolved and rewarded; the hippocampus encodes the transition (unless a silenced cell is
+    involved); the dorsal striatum updates Q (model-based backup where the model knows (s, a),
+    else the sample backup); Dyna replays if per-step. After a rewarded episode, per-episode
+    replays follow.
+    Decisions in choice-point cells are written to the event buffers; everything per step to the
+    record buffers when ``record`` is set. ``out`` receives the summary (see ``S_*``).
+    """
+    has_movers = mv_len.shape[0] > 0
+    valid = np.zeros(8, dtype=np.bool_)
+    sums = np.zeros(8)
+    branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
+    offset = context * n_cells
+    cell = start_cell
+    s = offset + cell
+    ret = 0.0
+    collisions = 0
+    path = 0.0
+    depth_sum = 0.0
+    cert_sum = 0.0
+    n_cert = 0
+    n_ev = 0
+    n_delib = 0
+    first_place = -1
+    reached = False
+    steps = 0
+    pending = False          # SARSA: the last transition waits for the next action
+    ps = 0
+    pa = 0
+    pr = 0.0
+    for t in range(max_steps + 1):
+        if t == max_steps and not pending:
+            break
+        # -- Algorithm 1: choose the action at s ---------------------------------------------------
+        a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
+                                  occ, counts, total, best_slot, done_m, sweeping, gate,
+                                  vstr_on, mode, absorbing, max_depth, depth_gamma, beta,
+                                  sweep_cert_thr, epsilon, rng, valid, sums, branch)
+        if pending:
+            td_update(Q, ps, pa, pr + gamma * Q[s, a], alpha)
+            pending = False
+        if t == max_steps:
+            break            # cut off: that decision only completed SARSA's last update
+        delib = (not vstr_on) or c1 < sweep_cert_thr
+        depth_sum += depth
+        if not np.isnan(c):
+            cert_sum += c
+            n_cert += 1
+        if delib:
+            n_delib += 1
+        if choice_cells[cell]:
+            ev_step[n_ev] = t
+            ev_cell[n_ev] = cell
+            ev_depth[n_ev] = depth
+            ev_cert1[n_ev] = c1
+            ev_cert[n_ev] = c
+            ev_action[n_ev] = a
+            ev_delib[n_ev] = delib
+            n_ev += 1
+        if record:
+            rec_state[t] = s
+            rec_action[t] = a
+            rec_depth[t] = depth
+            rec_cert1[t] = c1
+            rec_cert[t] = c
+            for i in range(8):
+                for j in range(branch.shape[1]):
+                    rec_branch[t, i, j] = branch[i, j] if sweeping else -1
+        # -- the world: obstacles move, the move is resolved, the reward given ------------------
+        if has_movers:
+            advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir,
+                           mv_acc, occ, cell_x[cell], cell_y[cell])
+        new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
+        r, done = step_reward(cell, new_cell, hit, phi, terminal_r, r_obs, r_0, potential,
+                              shaping_gamma)
+        s2 = offset + new_cell
+        k = STAY_SLOT if hit else ACTION_SLOT[a]
+        ret += r
+        if hit:
+            collisions += 1
+        elif DX[a] != 0 and DY[a] != 0:
+            path += _SQRT2
+        else:
+            path += 1.0
+        if first_place < 0 and place_id[new_cell] >= 0:
+            first_place = place_id[new_cell]
+        if record:
+            rec_reward[t] = r
+            rec_collided[t] = hit
+        steps = t + 1
+        # -- hippocampus: encode the transition ------------------------------------------------
+        if alive_cell[cell] and alive_cell[new_cell]:
+            model_update(s, a, k, r, done, counts, total, best_slot, reward_m, done_m, r_hat,
+                         exp_pair, n_exp)
+        # -- dorsal striatum: learn ----------------------------------------------------------------
+        if learn_q:
+            if rule == RULE_SARSA and not done:
+                pending = True
+                ps = s
+                pa = a
+                pr = r
+            elif rule == RULE_EXPECTED and total[s, a] > 0:
+                target = r + gamma * expected_max_next(s, a, counts, total, best_slot, done_m,
+                                                       succ, Q)
+                td_update(Q, s, a, target, alpha)
+            elif done:
+                td_update(Q, s, a, r, alpha)
+            else:
+                td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
+            if plan_per_step:
+                _replay(n_plan, rule, Q, succ, counts, total, best_slot, reward_m,
+                        done_m, exp_pair, n_exp, alpha, gamma, rng)
+        cell = new_cell
+        s = s2
+        if done:
+            reached = new_cell == goal_cell
+            break
+    if plan_per_episode and reached and learn_q:
+        _replay(n_plan * steps, rule, Q, succ, counts, total, best_slot, reward_m,
+                done_m, exp_pair, n_exp, alpha, gamma, rng)
+    out[S_STEPS] = steps
+    out[S_REACHED] = 1.0 if reached else 0.0
+    out[S_RETURN] = ret
+    out[S_COLLISIONS] = collisions
+    out[S_PATH] = path
+    out[S_DEPTH_SUM] = depth_sum
+    out[S_CERT_SUM] = cert_sum
+    out[S_N_CERT] = n_cert
+    out[S_N_EVENTS] = n_ev
+    out[S_FIRST_PLACE] = first_place
+    out[S_END_CELL] = cell
+    out[S_N_DELIB] = n_delib
+
+
+@njit(cache=True)
+def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
+              mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+              start_cells, contexts, goal_cells, table, phi_tab, term_tab, place_id,
+              choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
+              Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+              alive_cell,
+              rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
+              depth_gamma, beta, sweep_cert_thr, epsilons, n_plan, plan_per_step,
+              plan_per_episode, rng,
+              record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
+              rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
+              ev_action, ev_delib, summaries):
+    """Run consecutive episodes in one compiled call (see :func:`run_episode`).
+
+    Episode e starts at ``start_cells[e]`` in context ``contexts[e]`` with the rewards of goal
+    table row ``table[e]`` and exploration ``epsilons[e]``; only the first episode is recorded
+    (when ``record``). Events are appended to the event buffers; the block stops early when they
+    could overflow. Returns ``(episodes run, events written)``; ``summaries[e]`` receives each
+    episode's summary vector.
+    """
+    n_ev = 0
+    cap = ev_step.shape[0]
+    for e in range(start_cells.shape[0]):
+        if n_ev + max_steps > cap:
+            return e, n_ev
+        g = table[e]
+        rec_e = record and e == 0
+        run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
+                    mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+                    start_cells[e], contexts[e], goal_cells[e], phi_tab[g], term_tab[g],
+                    place_id, choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
+                    Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+                    alive_cell,
+                    rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha,
+                    gamma, depth_gamma, beta, sweep_cert_thr, epsilons[e], n_plan,
+                    plan_per_step, plan_per_episode, rng,
+                    rec_e, rec_state, rec_action, rec_reward, rec_depth, rec_cert1,
+                    rec_cert, rec_collided, rec_branch, ev_step[n_ev:], ev_cell[n_ev:],
+                    ev_depth[n_ev:], ev_cert1[n_ev:], ev_cert[n_ev:], ev_action[n_ev:],
+                    ev_delib[n_ev:], summaries[e])
+        n_ev += np.int64(summaries[e, S_N_EVENTS])
+    return start_cells.shape[0], n_ev
+
+
+# ----------------------------------------------------------------------------------------------
+# Results
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class Episode:
+    """What one episode produced.
+
+    Attributes
+    ----------
+    steps, collisions : int
+        Real steps taken; collisions among them.
+    path_length : float
+        Euclidean length of the path (1 per orthogonal move, √2 per diagonal, 0 per collision).
+    reached_goal : bool
+        Whether the episode ended in the rewarded place.
+    total_reward : float
+        The return (undiscounted sum of rewards).
+    sweep_depth_mean, certainty_mean : float
+        Mean sweep depth and mean final certainty over the episode's decisions (NaN certainty
+        without a ventral striatum).
+    deliberation_fraction : float
+        Fraction of decisions whose certainty after depth 1 was below ``sweep_cert_thr``.
+    choice : str or None
+        The first named place entered, if any.
+    end_cell : int
+        The cell where the episode ended.
+    events : dict of str to ndarray
+        One entry per decision in a choice-point cell: ``step``, ``cell``, ``x``, ``y``,
+        ``depth``, ``certainty_first``, ``certainty``, ``action``, ``vte``.
+    trace : dict of str to ndarray or None
+        Per-step record (``state``, ``cell``, ``x``, ``y``, ``action``, ``reward``,
+        ``collided``, ``depth``, ``certainty_first``, ``certainty``, ``deliberated``,
+        ``branch_states`` (steps, 8, max_depth)) when requested.
+    """
+
+    steps: int
+    reached_goal: bool
+    total_reward: float
+    collisions: int
+    path_length: float
+    sweep_depth_mean: float
+    certainty_mean: float
+    deliberation_fraction: float
+    end_cell: int
+    choice: str | None
+    events: dict[str, np.ndarray]
+    trace: dict[str, np.ndarray] | None = None
+
+
+SUMMARY_FIELDS = ("steps", "reached_goal", "total_reward", "collisions", "path_length",
+                  "sweep_depth_mean", "certainty_mean", "deliberation_fraction")
+EVENT_FIELDS = ("episode", "step", "cell", "x", "y", "depth", "certainty_first", "certainty",
+                "action", "vte")
+
+
+@dataclass
+class History:
+    """What a run of episodes produced, as columns.
+
+    Attributes
+    ----------
+    episodes : dict of str to ndarray
+        One array of length n_episodes per :data:`SUMMARY_FIELDS` name, plus ``end_cell``.
+    choices : list of str or None
+        First named place entered in each episode.
+    events : dict of str to ndarray
+        Choice-point decisions, one row each (:data:`EVENT_FIELDS`; ``episode`` indexes
+        ``episodes``).
+    traces : dict of int to dict
+        Per-step traces of the recorded episodes (see :class:`Episode`).
+    """
+
+    episodes: dict[str, np.ndarray]
+    choices: list[str | None]
+    events: dict[str, np.ndarray]
+    traces: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)
+
+    def episode_events(self, k: int) -> dict[str, np.ndarray]:
+        """The events of episode k."""
+        sel = self.events["episode"] == k
+        return {name: v[sel] for name, v in self.events.items()}
+
+
+# ----------------------------------------------------------------------------------------------
+# The rat
+# ----------------------------------------------------------------------------------------------
+
+class Rat:
+    """One simulated rat: hippocampus + ventral striatum + dorsal striatum in a world.
+
+    Parameters
+    ----------
+    world : GridWorld
+        The maze. Its moving obstacles keep their clock across the rat's episodes.
+    algorithm : str, default="vte-dyna-q"
+        One of :data:`PRESETS`.
+    params : AgentParams or mapping, optional
+        Model parameters (defaults documented in :class:`~hcvstr.params.AgentParams`).
+    lesion : Lesion or mapping, optional
+        Areas to silence.
+    rng : numpy.random.Generator
+        The rat's only source of randomness (lesion placement, exploration, ties, replay).
+
+    Attributes
+    ----------
+    Q : ndarray, shape (n_states, 8)
+        The dorsal striatum's habit values (−∞ for never-choosable actions).
+    hippocampus : Hippocampus
+        The place-cell map and learned model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hcvstr import GridWorld, Rat
+    >>> world = GridWorld("#######\\n#A...B#\\n###C###\\n###.###\\n###S###\\n#######")
+    >>> rat = Rat(world, "vte-dyna-q", rng=np.random.default_rng(1))
+    >>> hist = rat.train(30, goal="A")
+    >>> bool(hist.episodes["reached_goal"][-5:].all())
+    True
+    """
+
+    def __init__(self, world: GridWorld, algorithm: str = "vte-dyna-q",
+                 params: AgentParams | Mapping | None = None,
+                 lesion: Lesion | Mapping | None = None, *,
+                 rng: np.random.Generator):
+        if algorithm not in PRESETS:
+            raise ConfigError(f"algorithm: unknown {algorithm!r}{did_you_mean(algorithm, PRESETS)};"
+                              f" expected one of {', '.join(PRESETS)}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(0)")
+        if params is None or isinstance(params, Mapping):
+            params = from_mapping(AgentParams, params)
+        self.world = world
+        self.preset = PRESETS[algorithm]
+        self.params: AgentParams = params
+        self.lesion = Lesion.from_mapping(lesion)
+        self.rng = rng
+        n_silenced = int(round(self.lesion.hippocampus * world.n_cells))
+        silenced = np.zeros(world.n_cells, dtype=bool)
+        if n_silenced > 0:
+            silenced[rng.permutation(world.n_cells)[:n_silenced]] = True
+        self.hippocampus = Hippocampus(world, place_field_sigma=params.place_field_sigma,
+                                       silenced=silenced)
+        self.Q = initial_values(world.choosable)
+        self._wire()
+        steps = world.rewards.max_steps
+        d = max(1, params.max_depth)
+        self._rec = dict(
+            state=np.zeros(steps, np.int64), action=np.zeros(steps, np.int64),
+            reward=np.zeros(steps), depth=np.zeros(steps, np.int64),
+            certainty_first=np.zeros(steps), certainty=np.zeros(steps),
+            collided=np.zeros(steps, np.bool_), branch_states=np.full((steps, 8, d), -1, np.int64))
+        cap = max(4 * steps, 1 << 16)      # event buffer; a block stops before it could overflow
+        self._ev = dict(
+            step=np.zeros(cap, np.int64), cell=np.zeros(cap, np.int64),
+            depth=np.zeros(cap, np.int64), certainty_first=np.zeros(cap),
+            certainty=np.zeros(cap), action=np.zeros(cap, np.int64),
+            vte=np.zeros(cap, np.bool_))
+        self._goal_cache: dict = {}
+
+    def _wire(self) -> None:
+        """Combine the areas' outputs into the loop's inputs; the one place lesions act.
+
+        - decision values ``V``: the dorsal striatum's Q, or (dorsal striatum lesioned) the
+          hippocampal model's predicted rewards r̂;
+        - ``learn_q``: whether habit values are learned and replayed at all;
+        - ``vstr_on``: whether a certainty signal exists (else NaN, sweeps run to max_depth);
+        - ``alive_cell`` (in the hippocampus): which states the model may encode.
+        """
+        p, pre, les = self.params, self.preset, self.lesion
+        self.V = self.hippocampus.r_hat if les.dorsal_striatum else self.Q
+        self.learn_q = not les.dorsal_striatum
+        self.vstr_on = not les.ventral_striatum
+        self.sweeping = pre.sweeps and p.max_depth >= 1
+        self.gate = pre.certainty_gates and self.vstr_on
+        cadence = pre.cadence if p.plan_cadence == "auto" else p.plan_cadence
+        self.plan_per_step = pre.plans and cadence == "per-step" and p.n_plan > 0
+        self.plan_per_episode = pre.plans and cadence == "per-episode" and p.n_plan > 0
+        self.mode = SUCCESSOR_SAMPLE if p.sweep_successor == "sample" else SUCCESSOR_MOST_PROBABLE
+
+    # -- episodes ----------------------------------------------------------------------------------
+    def run(self, goals: Sequence[str | int], *, epsilons: Sequence[float],
+            starts: Sequence[str | int] | None = None, contexts: Sequence[int] | None = None,
+            terminals: Sequence[Sequence[str | int]] | None = None,
+            record: Sequence[int] = ()) -> History:
+        """Run a sequence of episodes; the compiled loop runs them in blocks.
+
+        Parameters
+        ----------
+        goals : sequence of place names or cells
+            The rewarded place of each episode.
+        epsilons : sequence of float
+            Exploration probability of each episode (see :func:`~hcvstr.dorsal_striatum.
+            epsilon_at`).
+        starts : sequence of place names or cells, optional
+            Start of each episode (default ``"S"``).
+        contexts : sequence of int, optional
+            Cue context of each episode (default 0).
+        terminals : sequence of sequences, optional
+            Per episode, further places that end it unrewarded (single-choice trials).
+        record : sequence of int
+            Indices of the episodes to trace step by step.
+
+        Returns
+        -------
+        History
+        """
+        w, hc, p, rw = self.world, self.hippocampus, self.params, self.world.rewards
+        n = len(goals)
+        if len(epsilons) != n:
+            raise ValueError(f"epsilons has {len(epsilons)} entries for {n} goals")
+        goal_cells = np.array([w.cell(g) for g in goals], dtype=np.int64)
+        start_cells = np.array([w.cell(x) for x in starts] if starts is not None
+                               else [w.start_cell] * n, dtype=np.int64)
+        ctx = np.array(contexts if contexts is not None else [0] * n, dtype=np.int64)
+        if ctx.size and (ctx.min() < 0 or ctx.max() >= w.n_contexts):
+            raise ConfigError(f"context outside 0..{w.n_contexts - 1}")
+        table = np.zeros(n, dtype=np.int64)
+        keys: dict = {}
+        for e in range(n):
+            term = tuple(w.cell(t) for t in terminals[e]) if terminals is not None else ()
+            key = (int(goal_cells[e]), term)
+            if key not in self._goal_cache:
+                self._goal_cache[key] = w.goal_arrays(key[0], term)
+            table[e] = keys.setdefault(key, len(keys))
+        phi_tab = np.array([self._goal_cache[k][0] for k in keys]).reshape(len(keys), w.n_cells)
+        term_tab = np.array([self._goal_cache[k][1] for k in keys]).reshape(len(keys), w.n_cells)
+        eps = np.asarray(epsilons, dtype=np.float64)
+        summaries = np.zeros((n, N_SUMMARY))
+        rec, ev = self._rec, self._ev
+        recorded = sorted(set(int(k) for k in record))
+        chunks, traces = [], {}
+        e = 0
+        while e < n:
+            rec_now = e in recorded
+            end = next((k for k in recorded if k > e), n)
+            done, n_ev = run_block(
+                w.cell_x, w.cell_y, w.cell_of, w.choosable_cell, w.succ, w.n_cells,
+                w.mv_origin, w.mv_unit, w.mv_len, w.mv_size, w.mv_speed, w.mv_off, w.mv_dir,
+                w.mv_acc, w.occ,
+                start_cells[e:end], ctx[e:end], goal_cells[e:end], table[e:end], phi_tab,
+                term_tab, w.place_id, w.choice_cells, rw.max_steps, rw.r_obs, rw.r_0,
+                rw.reward_form == "potential", rw.shaping_gamma,
+                self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.reward, hc.done,
+                hc.r_hat, hc.exp_pair, hc.n_exp, hc.alive_cell,
+                self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
+                self.mode, p.sweep_terminal == "absorbing", max(1, p.max_depth), p.alpha,
+                p.gamma, p.depth_gamma, p.beta, p.sweep_cert_thr, eps[e:end], p.n_plan,
+                self.plan_per_step, self.plan_per_episode, self.rng,
+                rec_now, rec["state"], rec["action"], rec["reward"], rec["depth"],
+                rec["certainty_first"], rec["certainty"], rec["collided"],
+                rec["branch_states"], ev["step"], ev["cell"], ev["depth"],
+                ev["certainty_first"], ev["certainty"], ev["action"], ev["vte"],
+                summaries[e:end])
+            if n_ev:
+                chunk = {k: v[:n_ev].copy() for k, v in ev.items()}
+                per = summaries[e:e + done, S_N_EVENTS].astype(np.int64)
+                chunk["episode"] = np.repeat(np.arange(e, e + done), per)
+                chunks.append(chunk)
+            if rec_now:
+                steps = int(summaries[e, S_STEPS])
+                tr = {k: v[:steps].copy() for k, v in rec.items()}
+                tr["cell"] = tr["state"] % w.n_cells
+                tr["x"] = w.cell_x[tr["cell"]]
+                tr["y"] = w.cell_y[tr["cell"]]
+                tr["deliberated"] = (not self.vstr_on) | (tr["certainty_first"]
+                                                          < p.sweep_cert_thr)
+                traces[e] = tr
+            e += done
+        return self._history(summaries, chunks, traces)
+
+    def _history(self, summaries: np.ndarray, chunks: list, traces: dict) -> History:
+        """Columns from the loop's summary vectors and event chunks."""
+        w = self.world
+        steps = summaries[:, S_STEPS]
+        n_cert = summaries[:, S_N_CERT]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cols = dict(
+                steps=steps.astype(np.int64),
+                reached_goal=summaries[:, S_REACHED] > 0,
+                total_reward=summaries[:, S_RETURN].copy(),
+                collisions=summaries[:, S_COLLISIONS].astype(np.int64),
+                path_length=summaries[:, S_PATH].copy(),
+                sweep_depth_mean=np.where(steps > 0, summaries[:, S_DEPTH_SUM] / steps, np.nan),
+                certainty_mean=np.where(n_cert > 0, summaries[:, S_CERT_SUM] / n_cert, np.nan),
+                deliberation_fraction=np.where(steps > 0, summaries[:, S_N_DELIB] / steps,
+                                               np.nan),
+                end_cell=summaries[:, S_END_CELL].astype(np.int64))
+        fp = summaries[:, S_FIRST_PLACE].astype(np.int64)
+        choices = [w.place_names[i] if i >= 0 else None for i in fp]
+        if chunks:
+            events = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+        else:
+            events = {k: v[:0].copy() for k, v in self._ev.items()}
+            events["episode"] = np.zeros(0, np.int64)
+        events["x"] = w.cell_x[events["cell"]]
+        events["y"] = w.cell_y[events["cell"]]
+        events = {k: events[k] for k in EVENT_FIELDS}
+        return History(episodes=cols, choices=choices, events=events, traces=traces)
+
+    def run_episode(self, goal: str | int, *, start: str | int = "S", context: int = 0,
+                    terminals: Sequence[str | int] | None = None, epsilon: float | None = None,
+                    episode: int = 0, n_episodes: int = 1, record: bool = False) -> Episode:
+        """Run one episode.
+
+        Parameters
+        ----------
+        goal : place name or cell
+            The rewarded place.
+        start : place name or cell, default="S"
+            Where the rat is put down.
+        context : int, default=0
+            Cue context (part of the state).
+        terminals : sequence of place names, optional
+            Other places that end the trial unrewarded (single-choice trials).
+        epsilon : float, optional
+            Exploration probability; by default ε_k of the schedule at ``episode`` of
+            ``n_episodes``.
+        episode, n_episodes : int
+            k and K of the ε schedule.
+        record : bool, default=False
+            Keep the per-step trace.
+        """
+        p = self.params
+        if epsilon is None:
+            epsilon = epsilon_at(episode, n_episodes, p.epsilon_start, p.epsilon_final)
+        h = self.run([goal], epsilons=[epsilon], starts=[start], contexts=[context],
+                     terminals=[terminals or ()], record=[0] if record else ())
+        cols = h.episodes
+        return Episode(**{k: v[0].item() for k, v in cols.items()}, choice=h.choices[0],
+                       events=h.events, trace=h.traces.get(0))
+
+    def train(self, n_episodes: int, goal: str | int, *, start: str | int = "S",
+              context: int = 0, terminals: Sequence[str | int] | None = None,
+              record: Sequence[int] | bool = False) -> History:
+        """Run ``n_episodes`` episodes towards one goal, ε following its schedule over them.
+
+        ``record`` is True (every episode), False, or the episode indices to trace.
+        """
+        p = self.params
+        eps = [epsilon_at(k, n_episodes, p.epsilon_start, p.epsilon_final)
+               for k in range(n_episodes)]
+        want = range(n_episodes) if record is True else (record or ())
+        return self.run([goal] * n_episodes, epsilons=eps, starts=[start] * n_episodes,
+                        contexts=[context] * n_episodes,
+                        terminals=[terminals or ()] * n_episodes, record=want)
+
+    def greedy_path(self, goal: str | int, *, start: str | int = "S", context: int = 0,
+                    max_steps: int | None = None) -> list[int]:
+        """Cells of the greedy path under the decision values, static world, no learning.
+
+        Ties are broken by the lowest action index so the path is reproducible; stops at the
+        goal, on a revisited cell, or after ``max_steps``.
+        """
+        w = self.world
+        g = w.cell(goal)
+        cell = w.cell(start)
+        empty = np.zeros_like(w.occ)
+        path = [cell]
+        seen = {cell}
+        for _ in range(max_steps or w.rewards.max_steps):
+            s = w.state(cell, context)
+            vals = np.where(w.choosable[s], self.V[s], -np.inf)
+            a = int(np.argmax(vals))
+            cell, _hit = resolve_move(cell, a, w.cell_x, w.cell_y, w.cell_of, empty)
+            cell = int(cell)
+            path.append(cell)
+            if cell == g or cell in seen:
+                break
+            seen.add(cell)
+        return path

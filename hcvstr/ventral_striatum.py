@@ -1,0 +1,77 @@
+"""Ventral striatum: the decision-certainty critic of the forward sweep.
+
+After each sweep depth the ventral striatum turns the n branch sums Q_i into a softmax with inverse
+temperature β and reports the *decision certainty*, the largest minus the second-largest
+probability (Huang et al. 2024, §3.2.1 step 3)::
+
+    p_i  = exp(β·Q_i) / Σ_k exp(β·Q_k)
+    cert = p_(1) − p_(2)            ∈ [0, 1)
+
+The sweep stops once ``cert >= SweepCertThr`` (``sweep_cert_thr``); Stoianov et al. (2018) use the
+same stop rule with a log-ratio certainty. A lesion of this area removes the signal: the certainty
+is then NaN and the sweep always runs to ``max_depth`` (see :mod:`hcvstr.rat`).
+"""
+
+from __future__ import annotations
+
+# framework
+import numpy as np
+from numba import njit
+
+__all__ = ["certainty", "softmax", "sweep_should_stop"]
+
+
+@njit(cache=True)
+def certainty(values, valid, beta):
+    """Softmax certainty p1 − p2 of the valid entries of ``values``.
+
+    Parameters
+    ----------
+    values : ndarray of float, shape (n,)
+        Branch sums Q_i.
+    valid : ndarray of bool, shape (n,)
+        Which branches exist (choosable first actions).
+    beta : float
+        Inverse temperature β.
+
+    Returns
+    -------
+    float
+        Largest minus second-largest softmax probability; 1.0 when only one branch exists, 0.0
+        when none does or the two best tie.
+    """
+    n = 0
+    m1 = -np.inf
+    m2 = -np.inf
+    for i in range(values.shape[0]):
+        if not valid[i]:
+            continue
+        n += 1
+        v = values[i]
+        if v > m1:
+            m2 = m1
+            m1 = v
+        elif v > m2:
+            m2 = v
+    if n == 0:
+        return 0.0
+    if n == 1:
+        return 1.0
+    z = 0.0
+    for i in range(values.shape[0]):
+        if valid[i]:
+            z += np.exp(beta * (values[i] - m1))
+    return (1.0 - np.exp(beta * (m2 - m1))) / z
+
+
+def softmax(values: np.ndarray, beta: float = 1.0) -> np.ndarray:
+    """Softmax probabilities exp(β·v) / Σ exp(β·v) (numerically stable; for analysis and tests)."""
+    v = np.asarray(values, dtype=float)
+    e = np.exp(beta * (v - v.max()))
+    return e / e.sum()
+
+
+@njit(cache=True)
+def sweep_should_stop(cert, sweep_cert_thr):
+    """The stop rule of Algorithm 1, line 16: stop once ``cert >= SweepCertThr``."""
+    return cert >= sweep_cert_thr

@@ -1,0 +1,729 @@
+"""Grid worlds: ASCII layouts, the eight moves and the corner rule, rewards, moving obstacles.
+
+A world is built from an ASCII layout (rows are y, columns x, origin top-left)::
+
+    #########
+    #A.....B#
+    ####C####
+    ####.####
+    ####S####
+    #########
+
+``#`` obstacle, ``.`` free, ``S`` start, ``C`` a marked choice point, any other capital letter a
+named place (goal candidate, arm end). Every free cell is one place cell of the hippocampus and
+one state per cue context: ``state = context * n_cells + cell``.
+
+Moves (Huang et al. 2024, Figure 8): N, NE, E, SE, S, SW, W, NW, one cell per step. A diagonal is
+*not choosable* when either orthogonal cell it passes is blocked (masked for every agent alike). An
+orthogonal move (or a choosable diagonal) into an obstacle or the edge is a collision: reward
+``r_obs`` and the robot stays.
+
+Moving obstacles (:class:`Mover`) are k×k blocks that go back and forth along a straight track. The
+order within a step is fixed: the obstacles move (never onto the robot: a blocked obstacle waits),
+then the robot's move is resolved against the new occupancy, then the reward is given.
+
+The step functions here are compiled with numba and shared by the agents' compiled episode loop
+(:mod:`hcvstr.rat`) and by the Python-level :meth:`GridWorld.step` used by the Gymnasium adapter.
+"""
+
+from __future__ import annotations
+
+# basic
+import textwrap
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+# framework
+import numpy as np
+from numba import njit
+
+# hcvstr
+from .params import ConfigError, RewardParams, from_mapping
+
+__all__ = [
+    "ACTIONS",
+    "DX",
+    "DY",
+    "REVERSE",
+    "ACTION_SLOT",
+    "STAY_SLOT",
+    "Layout",
+    "parse_layout",
+    "Mover",
+    "GridWorld",
+]
+
+#: Action names in index order.
+ACTIONS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+#: Column displacement of each action (x grows to the east).
+DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+#: Row displacement of each action (y grows to the south: N is ``dy = -1``).
+DY = np.array([-1, -1, 0, 1, 1, 1, 0, -1], dtype=np.int64)
+#: The opposite action of each action.
+REVERSE = (np.arange(8, dtype=np.int64) + 4) % 8
+#: Displacement slot of each action; slot ``k = (dy + 1) * 3 + (dx + 1)`` indexes the 3×3
+#: neighbourhood, so a transition model over slots needs O(states × actions) memory.
+ACTION_SLOT = (DY + 1) * 3 + (DX + 1)
+#: The slot of staying in place (a collision).
+STAY_SLOT = 4
+
+_PLACE_CHARS = set("ABDEFGHIJKLMNOPQRTUVWXYZ")  # capitals except S (start) and C (choice point)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A parsed ASCII maze.
+
+    Attributes
+    ----------
+    text : str
+        The layout as given (dedented, blank edge lines removed).
+    free : ndarray of bool, shape (height, width)
+        True where a cell is free.
+    start : tuple of int
+        ``(x, y)`` of ``S``.
+    places : dict of str to tuple of int
+        Named places ``{letter: (x, y)}``.
+    choice_points : tuple of tuple of int
+        ``(x, y)`` of every ``C``.
+    """
+
+    text: str
+    free: np.ndarray
+    start: tuple[int, int]
+    places: dict[str, tuple[int, int]]
+    choice_points: tuple[tuple[int, int], ...]
+
+    @property
+    def width(self) -> int:
+        """Number of columns."""
+        return int(self.free.shape[1])
+
+    @property
+    def height(self) -> int:
+        """Number of rows."""
+        return int(self.free.shape[0])
+
+
+def _neighbours(free: np.ndarray, x: int, y: int):
+    """Cells reachable in one choosable, collision-free move from (x, y)."""
+    h, w = free.shape
+    for a in range(8):
+        nx, ny = x + int(DX[a]), y + int(DY[a])
+        if not (0 <= nx < w and 0 <= ny < h) or not free[ny, nx]:
+            continue
+        if DX[a] != 0 and DY[a] != 0 and not (free[y, nx] and free[ny, x]):
+            continue
+        yield nx, ny
+
+
+def reachable_from(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """Boolean (height, width) mask of the cells reachable from ``start`` under the move rules."""
+    seen = np.zeros_like(free, dtype=bool)
+    seen[start[1], start[0]] = True
+    queue = deque([start])
+    while queue:
+        x, y = queue.popleft()
+        for nx, ny in _neighbours(free, x, y):
+            if not seen[ny, nx]:
+                seen[ny, nx] = True
+                queue.append((nx, ny))
+    return seen
+
+
+def shortest_path_length(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> int:
+    """Fewest moves from ``start`` to ``goal`` (breadth-first search); -1 if unreachable."""
+    dist = {start: 0}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        if cell == goal:
+            return dist[cell]
+        for nxt in _neighbours(free, *cell):
+            if nxt not in dist:
+                dist[nxt] = dist[cell] + 1
+                queue.append(nxt)
+    return -1
+
+
+def parse_layout(text: str, *, source: str = "layout") -> Layout:
+    """Parse an ASCII maze.
+
+    Parameters
+    ----------
+    text : str
+        Rows of ``#``, ``.``, ``S``, ``C`` and capital letters; rows are y (top first),
+        columns x. Common indentation and blank lines before and after are ignored.
+    source : str
+        Named in error messages (a file and key, e.g. ``"tmaze.toml: maze.layout"``).
+
+    Raises
+    ------
+    ConfigError
+        For a missing or repeated ``S``, a ragged row, an unknown character, a repeated place
+        letter, or a named place that cannot be reached from ``S``; the message names the row and
+        column (both counted from 1 at the top left).
+
+    Examples
+    --------
+    >>> lay = parse_layout("#####\\n#A.B#\\n##S##\\n#####")
+    >>> lay.start, lay.places
+    ((2, 2), {'A': (1, 1), 'B': (3, 1)})
+    """
+    if not isinstance(text, str):
+        raise ConfigError(f"{source}: expected the maze as a multi-line string, got {text!r}")
+    lines = textwrap.dedent(text.expandtabs()).split("\n")
+    lines = [ln.rstrip() for ln in lines]
+    while lines and not lines[0]:
+        lines.pop(0)
+    while lines and not lines[-1]:
+        lines.pop()
+    if not lines:
+        raise ConfigError(f"{source}: the layout is empty (e.g. \"#####\\n#A.B#\\n##S##\\n#####\")")
+    width = len(lines[0])
+    free = np.zeros((len(lines), width), dtype=bool)
+    start = None
+    places: dict[str, tuple[int, int]] = {}
+    choice: list[tuple[int, int]] = []
+    for y, line in enumerate(lines):
+        if len(line) != width:
+            raise ConfigError(
+                f"{source}: row {y + 1} has {len(line)} columns, expected {width} like row 1 "
+                "(every row of the maze must have the same length)")
+        for x, ch in enumerate(line):
+            where = f"{source}: row {y + 1}, column {x + 1}"
+            if ch == "#":
+                continue
+            if ch == ".":
+                pass
+            elif ch == "S":
+                if start is not None:
+                    raise ConfigError(f"{where}: a second 'S'; the maze must have exactly one "
+                                      f"start (the first is at row {start[1] + 1}, column "
+                                      f"{start[0] + 1})")
+                start = (x, y)
+            elif ch == "C":
+                choice.append((x, y))
+            elif ch in _PLACE_CHARS:
+                if ch in places:
+                    px, py = places[ch]
+                    raise ConfigError(f"{where}: place '{ch}' appears twice (also at row {py + 1}, "
+                                      f"column {px + 1}); each letter names one cell")
+                places[ch] = (x, y)
+            else:
+                raise ConfigError(f"{where}: unknown character {ch!r}; expected '#' (obstacle), "
+                                  "'.' (free), 'S' (start), 'C' (choice point) or a capital letter "
+                                  "(a named place)")
+            free[y, x] = True
+    if start is None:
+        raise ConfigError(f"{source}: no 'S' in the layout; mark the start cell with 'S' "
+                          "(e.g. \"#####\\n#A.B#\\n##S##\\n#####\")")
+    seen = reachable_from(free, start)
+    for name, (x, y) in places.items():
+        if not seen[y, x]:
+            raise ConfigError(f"{source}: row {y + 1}, column {x + 1}: place '{name}' cannot be "
+                              "reached from S (diagonals may not cut a corner of an obstacle)")
+    return Layout("\n".join(lines), free, start, places, tuple(choice))
+
+
+@dataclass(frozen=True)
+class Mover:
+    """A k×k obstacle moving back and forth along a straight track.
+
+    Parameters
+    ----------
+    size : tuple of int
+        ``(width, height)`` of the block in cells (the paper: 3 × 3).
+    track : tuple of tuple of int
+        ``((x0, y0), (x1, y1))``: the block's top-left cell at the two ends of its track. The track
+        is horizontal, vertical or at 45°.
+    speed : float, default=0.5
+        Cells per step (the paper: half the robot's speed, i.e. one cell every two steps).
+    """
+
+    size: tuple[int, int]
+    track: tuple[tuple[int, int], tuple[int, int]]
+    speed: float = 0.5
+
+    @classmethod
+    def from_mapping(cls, m: Mapping, *, source: str = "maze.movers") -> Mover:
+        """Build from ``{"size": [3, 3], "track": [[4, 10], [14, 10]], "speed": 0.5}``."""
+        example = "{ size = [3, 3], track = [[4, 10], [14, 10]], speed = 0.5 }"
+        if not isinstance(m, Mapping):
+            raise ConfigError(f"{source}: expected a table, got {m!r} (e.g. {example})")
+        unknown = set(m) - {"size", "track", "speed"}
+        if unknown:
+            raise ConfigError(f"{source}: unknown key '{sorted(unknown)[0]}'; a mover has size, "
+                              f"track and speed (e.g. {example})")
+
+        def pair(v, key):
+            ok = (isinstance(v, Sequence) and len(v) == 2
+                  and all(isinstance(i, int) and not isinstance(i, bool) for i in v))
+            if not ok:
+                raise ConfigError(f"{source}.{key}: expected two integers, got {v!r} "
+                                  f"(e.g. {example})")
+            return int(v[0]), int(v[1])
+
+        if "size" not in m or "track" not in m:
+            raise ConfigError(f"{source}: a mover needs size and track (e.g. {example})")
+        size = pair(m["size"], "size")
+        tr = m["track"]
+        if not (isinstance(tr, Sequence) and len(tr) == 2):
+            raise ConfigError(f"{source}.track: expected two [x, y] end points, got {tr!r} "
+                              f"(e.g. {example})")
+        track = (pair(tr[0], "track"), pair(tr[1], "track"))
+        speed = m.get("speed", 0.5)
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not 0 < speed <= 1:
+            raise ConfigError(f"{source}.speed: expected a number in (0, 1] cells per step, got "
+                              f"{speed!r} (e.g. {example})")
+        return cls(size, track, float(speed))
+
+
+# ----------------------------------------------------------------------------------------------
+# Compiled step functions (shared by the agents' episode loop and GridWorld.step)
+# ----------------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def choosable_now(cell, static_choosable, cell_x, cell_y, occ, out):
+    """Fill ``out[8]`` with the actions choosable now at ``cell`` (corner rule with movers).
+
+    The static mask already applies the corner rule to walls; with moving obstacles a diagonal is
+    also masked when an obstacle now stands on one of the two orthogonal cells it passes.
+    Orthogonal moves are always choosable. Returns the number of choosable actions.
+    """
+    x = cell_x[cell]
+    y = cell_y[cell]
+    n = 0
+    for a in range(8):
+        ok = static_choosable[cell, a]
+        if ok and DX[a] != 0 and DY[a] != 0:
+            if occ[y, x + DX[a]] > 0 or occ[y + DY[a], x] > 0:
+                ok = False
+        out[a] = ok
+        if ok:
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _footprint_has(px, py, w, h, x, y):
+    """Whether cell (x, y) lies in the w×h block with top-left (px, py)."""
+    return px <= x < px + w and py <= y < py + h
+
+
+@njit(cache=True)
+def _paint(occ, px, py, w, h, delta):
+    for yy in range(py, py + h):
+        for xx in range(px, px + w):
+            occ[yy, xx] += delta
+
+
+@njit(cache=True)
+def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+                   robot_x, robot_y):
+    """Advance every moving obstacle by one time step; the robot's cell is never entered.
+
+    Each obstacle accumulates ``speed`` per step and moves one cell along its track per whole
+    unit, turning round at the track's ends. If its next footprint would cover the robot it waits
+    (its accumulator is held at one cell, so it moves on the first step it can).
+    """
+    for m in range(mv_origin.shape[0]):
+        if mv_len[m] == 0:
+            continue
+        mv_acc[m] += mv_speed[m]
+        while mv_acc[m] >= 1.0:
+            new = mv_off[m] + mv_dir[m]
+            d = mv_dir[m]
+            if new > mv_len[m] or new < 0:
+                d = -d
+                new = mv_off[m] + d
+            w = mv_size[m, 0]
+            h = mv_size[m, 1]
+            nx = mv_origin[m, 0] + new * mv_unit[m, 0]
+            ny = mv_origin[m, 1] + new * mv_unit[m, 1]
+            if _footprint_has(nx, ny, w, h, robot_x, robot_y):
+                mv_acc[m] = 1.0
+                break
+            ox = mv_origin[m, 0] + mv_off[m] * mv_unit[m, 0]
+            oy = mv_origin[m, 1] + mv_off[m] * mv_unit[m, 1]
+            _paint(occ, ox, oy, w, h, -1)
+            _paint(occ, nx, ny, w, h, 1)
+            mv_off[m] = new
+            mv_dir[m] = d
+            mv_acc[m] -= 1.0
+
+
+@njit(cache=True)
+def resolve_move(cell, a, cell_x, cell_y, cell_of, occ):
+    """Resolve action ``a`` from ``cell`` against walls and the current obstacle occupancy.
+
+    Returns ``(new_cell, collided)``. A move into an obstacle or off the grid, or a diagonal that
+    would cut the corner of an obstacle, is a collision: the robot stays.
+    """
+    x = cell_x[cell]
+    y = cell_y[cell]
+    nx = x + DX[a]
+    ny = y + DY[a]
+    h, w = cell_of.shape
+    if nx < 0 or ny < 0 or nx >= w or ny >= h:
+        return cell, True
+    target = cell_of[ny, nx]
+    if target < 0 or occ[ny, nx] > 0:
+        return cell, True
+    if DX[a] != 0 and DY[a] != 0:
+        if cell_of[y, nx] < 0 or cell_of[ny, x] < 0 or occ[y, nx] > 0 or occ[ny, x] > 0:
+            return cell, True
+    return target, False
+
+
+@njit(cache=True)
+def step_reward(cell, new_cell, collided, phi, terminal_r, r_obs, r_0, potential, shaping_gamma):
+    """Reward of one move and whether it ends the episode: ``(r, done)``.
+
+    ``terminal_r[c]`` is the reward for entering a terminal cell (NaN elsewhere); ``phi`` is the
+    Gaussian goal-distance term λ·exp(−d²/2σ²) per cell.
+    """
+    if collided:
+        return r_obs, False
+    tr = terminal_r[new_cell]
+    if not np.isnan(tr):
+        return tr, True
+    if potential:
+        return r_0 + shaping_gamma * phi[new_cell] - phi[cell], False
+    return r_0 + phi[new_cell], False
+
+
+# ----------------------------------------------------------------------------------------------
+# The world object
+# ----------------------------------------------------------------------------------------------
+
+class GridWorld:
+    """A grid maze with optional moving obstacles and cue contexts.
+
+    Parameters
+    ----------
+    layout : str or Layout
+        The ASCII maze (see the module docstring).
+    rewards : RewardParams or mapping, optional
+        Reward parameters and ``max_steps``; defaults documented in :class:`RewardParams`.
+    movers : sequence of Mover or mapping, optional
+        Moving obstacles. Their tracks must stay on free cells, must not overlap one another, and
+        must not cover ``S`` or a named place.
+    n_contexts : int, default=1
+        Number of cue contexts; the state is ``context * n_cells + cell``.
+    choice_points : "auto" or None, default="auto"
+        Cells where decisions are logged as events: the ``C`` cells, or (when the layout marks
+        none) every free cell with more than two open neighbours.
+    source : str
+        Named in error messages.
+
+    Attributes
+    ----------
+    n_cells : int
+        Free cells (= place cells).
+    n_states : int
+        ``n_cells * n_contexts``.
+    cell_x, cell_y : ndarray of int64, shape (n_cells,)
+        Coordinates of each cell.
+    cell_of : ndarray of int64, shape (height, width)
+        Cell index at (y, x), -1 for obstacles.
+    succ : ndarray of int64, shape (n_states, 9)
+        State reached through each displacement slot (-1 for an obstacle); slot 4 is "stay".
+    choosable : ndarray of bool, shape (n_states, 8)
+        The static action mask (corner rule against walls).
+    places : dict of str to int
+        Named places by letter, as cell indices.
+    choice_cells : ndarray of bool, shape (n_cells,)
+        Cells whose decisions are logged as choice-point events.
+
+    Examples
+    --------
+    >>> w = GridWorld("#####\\n#A.B#\\n##S##\\n#####")
+    >>> w.n_cells, w.places
+    (4, {'A': 0, 'B': 2})
+    """
+
+    def __init__(self, layout: str | Layout, *, rewards: RewardParams | Mapping | None = None,
+                 movers: Sequence[Mover | Mapping] = (), n_contexts: int = 1,
+                 choice_points: str | None = "auto", source: str = "layout"):
+        self.layout = layout if isinstance(layout, Layout) else parse_layout(layout, source=source)
+        if rewards is None or isinstance(rewards, Mapping):
+            rewards = from_mapping(RewardParams, rewards, source=source)
+        self.rewards: RewardParams = rewards
+        if isinstance(n_contexts, bool) or not isinstance(n_contexts, int) or n_contexts < 1:
+            raise ConfigError(f"{source}: n_contexts: expected an integer >= 1, got {n_contexts!r}")
+        self.n_contexts = n_contexts
+        lay = self.layout
+        ys, xs = np.nonzero(lay.free)
+        self.n_cells = int(xs.size)
+        self.n_states = self.n_cells * n_contexts
+        self.cell_x = xs.astype(np.int64)
+        self.cell_y = ys.astype(np.int64)
+        self.cell_of = np.full(lay.free.shape, -1, dtype=np.int64)
+        self.cell_of[ys, xs] = np.arange(self.n_cells)
+        self.start_cell = int(self.cell_of[lay.start[1], lay.start[0]])
+        self.places = {k: int(self.cell_of[y, x]) for k, (x, y) in sorted(lay.places.items())}
+        self._build_tables()
+        self.choice_cells = np.zeros(self.n_cells, dtype=bool)
+        if choice_points == "auto":
+            if lay.choice_points:
+                for x, y in lay.choice_points:
+                    self.choice_cells[self.cell_of[y, x]] = True
+            else:
+                open_nb = np.array([sum(1 for _ in _neighbours(lay.free, int(x), int(y)))
+                                    for x, y in zip(self.cell_x, self.cell_y, strict=True)])
+                self.choice_cells[:] = open_nb > 2
+        self.place_id = np.full(self.n_cells, -1, dtype=np.int64)
+        self.place_names = tuple(self.places)
+        for i, name in enumerate(self.place_names):
+            self.place_id[self.places[name]] = i
+        self._init_movers([m if isinstance(m, Mover) else
+                           Mover.from_mapping(m, source=f"{source}: maze.movers[{i}]")
+                           for i, m in enumerate(movers)], source)
+        self._robot_cell = self.start_cell
+        self._context = 0
+        self._goal_arrays = None
+        self._t = 0
+
+    # -- construction ---------------------------------------------------------------------------
+    def _build_tables(self):
+        h, w = self.cell_of.shape
+        nc = self.n_cells
+        succ_cell = np.full((nc, 9), -1, dtype=np.int64)
+        choosable = np.zeros((nc, 8), dtype=bool)
+        free = self.layout.free
+        for c in range(nc):
+            x, y = int(self.cell_x[c]), int(self.cell_y[c])
+            for k in range(9):
+                dx, dy = k % 3 - 1, k // 3 - 1
+                nx, ny = x + dx, y + dy
+                if 0 <= nx < w and 0 <= ny < h:
+                    succ_cell[c, k] = self.cell_of[ny, nx]
+            for a in range(8):
+                dx, dy = int(DX[a]), int(DY[a])
+                if dx != 0 and dy != 0:
+                    ok = (0 <= x + dx < w and 0 <= y + dy < h
+                          and free[y, x + dx] and free[y + dy, x])
+                else:
+                    ok = True
+                choosable[c, a] = ok
+        offs = (np.arange(self.n_contexts, dtype=np.int64) * nc)[:, None, None]
+        succ = np.where(succ_cell[None] >= 0, succ_cell[None] + offs, -1)
+        self.succ = np.ascontiguousarray(succ.reshape(self.n_states, 9))
+        self.choosable = np.ascontiguousarray(np.tile(choosable, (self.n_contexts, 1)))
+        self.choosable_cell = choosable
+
+    def _init_movers(self, movers: list[Mover], source: str):
+        lay = self.layout
+        h, w = lay.free.shape
+        m = len(movers)
+        self.movers = tuple(movers)
+        self.mv_origin = np.zeros((m, 2), dtype=np.int64)
+        self.mv_unit = np.zeros((m, 2), dtype=np.int64)
+        self.mv_len = np.zeros(m, dtype=np.int64)
+        self.mv_size = np.zeros((m, 2), dtype=np.int64)
+        self.mv_speed = np.zeros(m, dtype=np.float64)
+        swept = np.zeros((h, w), dtype=np.int64)
+        protected = {lay.start: "S", **{xy: k for k, xy in lay.places.items()}}
+        for i, mv in enumerate(movers):
+            where = f"{source}: maze.movers[{i}]"
+            (x0, y0), (x1, y1) = mv.track
+            dx, dy = x1 - x0, y1 - y0
+            if not (dx == 0 or dy == 0 or abs(dx) == abs(dy)):
+                raise ConfigError(f"{where}.track: expected a horizontal, vertical or 45° track, "
+                                  f"got {list(mv.track)} (e.g. track = [[4, 10], [14, 10]])")
+            if mv.size[0] < 1 or mv.size[1] < 1:
+                raise ConfigError(f"{where}.size: expected positive sizes, got {list(mv.size)} "
+                                  "(e.g. size = [3, 3])")
+            length = max(abs(dx), abs(dy))
+            unit = (int(np.sign(dx)), int(np.sign(dy)))
+            for o in range(length + 1):
+                px, py = x0 + o * unit[0], y0 + o * unit[1]
+                for yy in range(py, py + mv.size[1]):
+                    for xx in range(px, px + mv.size[0]):
+                        if not (0 <= xx < w and 0 <= yy < h) or not lay.free[yy, xx]:
+                            raise ConfigError(
+                                f"{where}.track: the block covers row {yy + 1}, column {xx + 1}, "
+                                "which is an obstacle or off the maze; a track must run over "
+                                "free cells only")
+                        if (xx, yy) in protected:
+                            raise ConfigError(
+                                f"{where}.track: the block passes over '{protected[(xx, yy)]}' "
+                                f"at row {yy + 1}, column {xx + 1}; keep tracks off the start "
+                                "and the named places")
+                        if swept[yy, xx] and swept[yy, xx] != i + 1:
+                            raise ConfigError(
+                                f"{where}.track: crosses the track of maze.movers"
+                                f"[{swept[yy, xx] - 1}] at row {yy + 1}, column {xx + 1}; "
+                                "tracks must not overlap")
+                        swept[yy, xx] = i + 1
+            self.mv_origin[i] = (x0, y0)
+            self.mv_unit[i] = unit
+            self.mv_len[i] = length
+            self.mv_size[i] = mv.size
+            self.mv_speed[i] = mv.speed
+        self.reset_movers()
+
+    # -- moving obstacles -------------------------------------------------------------------------
+    def reset_movers(self) -> None:
+        """Put every moving obstacle back at the start of its track (clock zero)."""
+        m = len(self.movers)
+        self.mv_off = np.zeros(m, dtype=np.int64)
+        self.mv_dir = np.ones(m, dtype=np.int64)
+        self.mv_acc = np.zeros(m, dtype=np.float64)
+        self.occ = np.zeros(self.layout.free.shape, dtype=np.int64)
+        for i in range(m):
+            x, y = self.mv_origin[i]
+            w, h = self.mv_size[i]
+            self.occ[y:y + h, x:x + w] += 1
+
+    def mover_positions(self) -> np.ndarray:
+        """Top-left ``(x, y)`` of each moving obstacle now, shape (n_movers, 2)."""
+        return self.mv_origin + self.mv_off[:, None] * self.mv_unit
+
+    def mover_state(self) -> tuple[np.ndarray, ...]:
+        """Copies of the movers' mutable state (offset, direction, accumulator, occupancy)."""
+        return (self.mv_off.copy(), self.mv_dir.copy(), self.mv_acc.copy(), self.occ.copy())
+
+    # -- places, states and goals ---------------------------------------------------------------
+    def cell(self, where: str | int | tuple[int, int]) -> int:
+        """Cell index of a named place, ``"S"``, an ``(x, y)`` pair, or a cell index."""
+        if isinstance(where, str):
+            if where == "S":
+                return self.start_cell
+            if where not in self.places:
+                msg = (f"unknown place {where!r}; the layout names "
+                       f"{', '.join(repr(p) for p in self.places) or 'no places'} (and 'S')")
+                raise ConfigError(msg)
+            return self.places[where]
+        if isinstance(where, tuple):
+            x, y = where
+            c = int(self.cell_of[y, x]) if 0 <= y < self.height and 0 <= x < self.width else -1
+            if c < 0:
+                raise ConfigError(f"({x}, {y}) is not a free cell of the maze")
+            return c
+        c = int(where)
+        if not 0 <= c < self.n_cells:
+            raise ConfigError(f"cell index {c} outside 0..{self.n_cells - 1}")
+        return c
+
+    @property
+    def width(self) -> int:
+        """Number of columns."""
+        return self.layout.width
+
+    @property
+    def height(self) -> int:
+        """Number of rows."""
+        return self.layout.height
+
+    def state(self, cell: int, context: int = 0) -> int:
+        """State index of a cell in a cue context."""
+        return context * self.n_cells + cell
+
+    def goal_arrays(self, goal: str | int, terminals: Sequence[str | int] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per-cell reward arrays for one episode: ``(phi, terminal_r)``.
+
+        Parameters
+        ----------
+        goal : place name or cell
+            The rewarded place: entering it gives ``r_goal`` and ends the episode.
+        terminals : sequence of place names or cells, optional
+            Further places that end the episode unrewarded (``r_wrong``), as in single-choice
+            trials.
+
+        Returns
+        -------
+        phi : ndarray, shape (n_cells,)
+            λ·exp(−d²/(2σ²)) with d the Euclidean distance from each cell to the goal.
+        terminal_r : ndarray, shape (n_cells,)
+            Reward on entering a terminal cell; NaN for every other cell.
+        """
+        rp = self.rewards
+        g = self.cell(goal)
+        d2 = (self.cell_x - self.cell_x[g]) ** 2 + (self.cell_y - self.cell_y[g]) ** 2
+        sigma = rp.sigma_for(self.width, self.height)
+        phi = rp.lam * np.exp(-d2 / (2.0 * sigma * sigma))
+        terminal_r = np.full(self.n_cells, np.nan)
+        for t in terminals or ():
+            terminal_r[self.cell(t)] = rp.r_wrong
+        terminal_r[g] = rp.r_goal
+        return phi, terminal_r
+
+    # -- the true model ----------------------------------------------------------------------------
+    def transition_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true transition table of the static world (moving obstacles absent).
+
+        Returns
+        -------
+        next_state : ndarray of int64, shape (n_states, 8)
+            The state each action leads to (the same state on a collision); -1 where the action
+            is not choosable.
+        collides : ndarray of bool, shape (n_states, 8)
+            Whether the action is a collision.
+        """
+        nxt = np.full((self.n_states, 8), -1, dtype=np.int64)
+        col = np.zeros((self.n_states, 8), dtype=bool)
+        empty = np.zeros_like(self.occ)
+        for s in range(self.n_states):
+            c = s % self.n_cells
+            off = s - c
+            for a in range(8):
+                if not self.choosable[s, a]:
+                    continue
+                c2, hit = resolve_move(c, a, self.cell_x, self.cell_y, self.cell_of, empty)
+                nxt[s, a] = off + c2
+                col[s, a] = hit
+        return nxt, col
+
+    # -- Python-level stepping (Gymnasium adapter, tests) ------------------------------------------
+    def reset(self, *, goal: str | int, start: str | int = "S", context: int = 0,
+              terminals: Sequence[str | int] | None = None) -> int:
+        """Place the robot for a new episode and return its state (movers keep their clock)."""
+        if not 0 <= context < self.n_contexts:
+            raise ConfigError(f"context {context} outside 0..{self.n_contexts - 1}")
+        self._goal_arrays = self.goal_arrays(goal, terminals)
+        self._robot_cell = self.cell(start)
+        self._context = context
+        self._t = 0
+        return self.state(self._robot_cell, context)
+
+    def action_mask(self) -> np.ndarray:
+        """Actions choosable now (uint8, shape (8,)), the corner rule applied with the movers."""
+        out = np.zeros(8, dtype=np.bool_)
+        choosable_now(self._robot_cell, self.choosable_cell, self.cell_x, self.cell_y, self.occ,
+                      out)
+        return out.astype(np.uint8)
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        """One time step: movers move, the robot's move is resolved, the reward is given.
+
+        Returns ``(state, reward, terminated, truncated, info)`` as Gymnasium does; ``info`` has
+        ``collided``, ``cell``, ``xy`` and ``action_mask`` (for the next decision). An action that
+        is not choosable is treated as a collision.
+        """
+        if self._goal_arrays is None:
+            raise RuntimeError("call reset() before step()")
+        a = int(action)
+        cell = self._robot_cell
+        allowed = self.action_mask()
+        advance_movers(self.mv_origin, self.mv_unit, self.mv_len, self.mv_size, self.mv_speed,
+                       self.mv_off, self.mv_dir, self.mv_acc, self.occ,
+                       self.cell_x[cell], self.cell_y[cell])
+        if allowed[a]:
+            new, hit = resolve_move(cell, a, self.cell_x, self.cell_y, self.cell_of, self.occ)
+        else:
+            new, hit = cell, True
+        rp = self.rewards
+        phi, terminal_r = self._goal_arrays
+        r, done = step_reward(cell, new, hit, phi, terminal_r, rp.r_obs, rp.r_0,
+                              rp.reward_form == "potential", rp.shaping_gamma)
+        self._robot_cell = int(new)
+        self._t += 1
+        truncated = (not done) and self._t >= rp.max_steps
+        info = {"collided": bool(hit), "cell": int(new),
+                "xy": (int(self.cell_x[new]), int(self.cell_y[new])),
+                "action_mask": self.action_mask()}
+        return self.state(int(new), self._context), float(r), bool(done), truncated, info
