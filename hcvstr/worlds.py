@@ -326,7 +326,7 @@ def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir
 
     Each obstacle accumulates ``speed`` per step and moves one cell along its track per whole
     unit, turning round at the track's ends. If its next footprint would cover the robot it waits
-    (its accumulator is held at one cell, so it moves on the first step it can).
+    (its accumulator is set so that it moves one cell on the next step, if it can then).
     """
     for m in range(mv_origin.shape[0]):
         if mv_len[m] == 0:
@@ -343,7 +343,7 @@ def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir
             nx = mv_origin[m, 0] + new * mv_unit[m, 0]
             ny = mv_origin[m, 1] + new * mv_unit[m, 1]
             if _footprint_has(nx, ny, w, h, robot_x, robot_y):
-                mv_acc[m] = 1.0
+                mv_acc[m] = 1.0 - mv_speed[m]   # wait; move on the next step it can
                 break
             ox = mv_origin[m, 0] + mv_off[m] * mv_unit[m, 0]
             oy = mv_origin[m, 1] + mv_off[m] * mv_unit[m, 1]
