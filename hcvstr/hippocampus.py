@@ -12,11 +12,12 @@
 - **Forward sweep** (Algorithm 1): depth 1 evaluates every choosable action a_i at s_t,
   ``Q_i = V(s_t, a_i)``; each further depth j extends every branch by its greedy non-reversing
   action a* at its predicted state, ``Q_i += γ^(j−1)·V(s_i^(j−1), a*)``, and moves it on to the
-  predicted successor. A branch stops growing when its (s, a) was never experienced. A branch
-  whose predicted step ends the episode is *absorbed*: at every further depth it adds again the
-  value of that last step (``sweep_terminal = "absorbing"``), so a branch through the goal is
-  compared fairly with branches that keep adding positive values along detours. After each depth
-  the ventral striatum's certainty decides whether to go on.
+  predicted successor. A branch *ends* when its predicted step ends the episode (the goal) or
+  leads where the model knows nothing (an untried pair, a silenced place cell); an ended branch
+  keeps adding, at every further depth, the discounted value of its last step
+  (``sweep_branch_end = "absorbing"``), so that a branch through the goal is compared fairly with
+  branches that keep adding positive values along detours and loops. The sweep goes deeper while
+  some branch still moves and the ventral striatum's certainty is below threshold.
 
 A lesion silences a fraction of the place cells (``alive_cell``): transitions from or into a
 silenced cell are never encoded, so sweeps and replays through those states are lost; with every
@@ -149,10 +150,10 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbi
     mode : int
         How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
     absorbing : bool
-        True: a branch whose predicted step ends the episode keeps adding, at every further
-        depth, the (discounted) value of that step, so that it is compared fairly with branches
-        still growing; False: it stops adding (the pitfall in which long detours out-sum the goal
-        when values are positive).
+        True: a branch that ends (its predicted step ends the episode, or leads where the model
+        knows nothing) keeps adding, at every further depth, the discounted value of that last
+        step, so that it is compared fairly with branches still moving; False: it stops adding
+        (the pitfall in which long detours out-sum the goal when values are positive).
     max_depth : int
         Max_depth (>= 1).
     depth_gamma : float
@@ -174,7 +175,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbi
     Returns
     -------
     depth : int
-        Depths evaluated (1 … max_depth; fewer when no branch can grow further).
+        Depths evaluated (1 … max_depth; fewer when certain, or when no branch still moves).
     cert_first : float
         Certainty after depth 1 (NaN without ventral striatum).
     cert : float
@@ -182,11 +183,11 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbi
     """
     cur = np.empty(8, dtype=np.int64)
     prev = np.empty(8, dtype=np.int64)
-    absorb = np.full(8, np.nan)
+    held = np.full(8, np.nan)        # value an ended branch keeps adding (NaN: not ended)
     for j in range(branch.shape[1]):
         for i in range(8):
             branch[i, j] = -1
-    growing = False
+    moving = False
     for i in range(8):
         sums[i] = 0.0
         cur[i] = -1
@@ -198,31 +199,28 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbi
         if mode == SUCCESSOR_SAMPLE and k >= 0 and not single_outcome(s, i, counts, total,
                                                                        best_slot):
             k = sample_slot(s, i, counts, total, best_slot, rng.random())
-        if k < 0:
-            continue
-        branch[i, 0] = succ[s, k]
-        if done_m[s, i, k]:
-            if absorbing:
-                absorb[i] = V[s, i]
-                growing = True
-        else:
+        if k >= 0:
+            branch[i, 0] = succ[s, k]
+        if k >= 0 and not done_m[s, i, k]:
             cur[i] = succ[s, k]
-            growing = True
+            moving = True
+        elif absorbing:
+            held[i] = V[s, i]
     cert = certainty(sums, valid_now, beta) if vstr_on else np.nan
     cert_first = cert
     depth = 1
     discount = 1.0
-    while depth < max_depth and growing:
+    while depth < max_depth and moving:
         if gate and vstr_on and sweep_should_stop(cert, sweep_cert_thr):
             break
         depth += 1
         discount *= depth_gamma
-        growing = False
+        moving = False
         for i in range(8):
-            if not np.isnan(absorb[i]):
-                sums[i] += discount * absorb[i]     # absorbed in a terminal state
-                branch[i, depth - 1] = branch[i, depth - 2]
-                growing = True
+            if not np.isnan(held[i]):
+                sums[i] += discount * held[i]          # an ended branch keeps its value
+                if branch[i, depth - 2] >= 0:              # stays in the goal
+                    branch[i, depth - 1] = branch[i, depth - 2]
                 continue
             x = cur[i]
             if x < 0:
@@ -240,16 +238,13 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, done_m, mode, absorbi
             if mode == SUCCESSOR_SAMPLE and k >= 0 and not single_outcome(x, a, counts, total,
                                                                            best_slot):
                 k = sample_slot(x, a, counts, total, best_slot, rng.random())
-            if k < 0:
-                continue                             # never tried: the branch stops here
-            branch[i, depth - 1] = succ[x, k]
-            if done_m[x, a, k]:
-                if absorbing:
-                    absorb[i] = V[x, a]
-                    growing = True
-            else:
+            if k >= 0:
+                branch[i, depth - 1] = succ[x, k]
+            if k >= 0 and not done_m[x, a, k]:
                 cur[i] = succ[x, k]
-                growing = True
+                moving = True
+            elif absorbing:
+                held[i] = V[x, a]                      # ends: the goal, or a state unknown
         if vstr_on:
             cert = certainty(sums, valid_now, beta)
     return depth, cert_first, cert
@@ -390,7 +385,7 @@ class Hippocampus:
     def sweep(self, s: int, V: np.ndarray, *, max_depth: int, depth_gamma: float, beta: float,
               sweep_cert_thr: float, gate: bool = True, vstr_on: bool = True,
               valid_now: np.ndarray | None = None, successor: str = "most-probable",
-              terminal: str = "absorbing", rng: np.random.Generator | None = None):
+              branch_end: str = "absorbing", rng: np.random.Generator | None = None):
         """Run one forward sweep from state ``s`` (see :func:`sweep`).
 
         Returns
@@ -406,7 +401,7 @@ class Hippocampus:
         branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
         mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
         depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
-                             self.total, self.best_slot, self.done, mode, terminal == "absorbing",
+                             self.total, self.best_slot, self.done, mode, branch_end == "absorbing",
                              max(max_depth, 1), depth_gamma, beta, sweep_cert_thr, gate, vstr_on,
                              rng, sums, branch)
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),

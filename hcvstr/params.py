@@ -83,9 +83,9 @@ class AgentParams:
         Base of the depth discount γ_j = sweep_gamma^(j−1); None uses ``gamma``.
     sweep_successor : {"most-probable", "sample"}, default="most-probable"
         How a sweep branch predicts its next state from the learned counts.
-    sweep_terminal : {"absorbing", "stop"}, default="absorbing"
-        Whether a branch that ends in a terminal state keeps adding the value of its last step
-        at every further depth (compared fairly), or stops adding.
+    sweep_branch_end : {"absorbing", "stop"}, default="absorbing"
+        Whether a branch that ends (in the goal, or where the model knows nothing) keeps adding
+        the value of its last step at every further depth (compared fairly), or stops adding.
     n_plan : int, default=20
         Dyna replays per real step (Dyna's n).
     plan_cadence : {"auto", "per-step", "per-episode"}, default="auto"
@@ -116,10 +116,10 @@ class AgentParams:
     sweep_successor: str = _p("most-probable", symbol="ŝ = argmax P(s'|s,a)", units="",
                               check="choice:most-probable|sample", example='"most-probable"',
                               doc="how a branch predicts its next state from the counts")
-    sweep_terminal: str = _p("absorbing", symbol="", units="", check="choice:absorbing|stop",
-                             example='"absorbing"',
-                             doc="a branch whose step ends the episode keeps adding that step's "
-                                 "value (absorbing) or stops adding")
+    sweep_branch_end: str = _p("absorbing", symbol="", units="", check="choice:absorbing|stop",
+                               example='"absorbing"',
+                               doc="a branch that ends (goal reached, or a state the model does "
+                                   "not know) keeps adding its last step's value, or stops adding")
     n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
                      doc="Dyna replays per real step of experience")
     plan_cadence: str = _p("auto", symbol="", units="", example='"per-episode"',

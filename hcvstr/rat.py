@@ -660,7 +660,7 @@ class Rat:
                 self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.reward, hc.done,
                 hc.r_hat, hc.exp_pair, hc.n_exp, hc.alive_cell,
                 self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
-                self.mode, p.sweep_terminal == "absorbing", max(1, p.max_depth), p.alpha,
+                self.mode, p.sweep_branch_end == "absorbing", max(1, p.max_depth), p.alpha,
                 p.gamma, p.depth_gamma, p.beta, p.sweep_cert_thr, eps[e:end], p.n_plan,
                 self.plan_per_step, self.plan_per_episode, self.rng,
                 rec_now, rec["state"], rec["action"], rec["reward"], rec["depth"],
