@@ -1,0 +1,235 @@
+"""The rat: golden trajectories, seeded learning outcomes, lesions, determinism, TD rules.
+
+Golden trajectories are in ``tests/golden/trajectories.json``; after an intended change of
+behaviour regenerate them with ``HCVSTR_UPDATE_GOLDEN=1 python -m pytest tests/test_rat.py``
+and say why in the commit.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hcvstr import PRESETS, ConfigError, GridWorld, Lesion, Rat
+from hcvstr.worlds import shortest_path_length
+
+TMAZE = "#######\n#A...B#\n###C###\n###.###\n###S###\n#######"
+ROOM = """
+##########
+#S.......#
+#........#
+#.######.#
+#........#
+#......G.#
+##########
+"""
+GOLDEN = Path(__file__).parent / "golden" / "trajectories.json"
+
+
+def _rat(preset="vte-dyna-q", seed=0, layout=TMAZE, max_steps=100, **kw):
+    world = GridWorld(layout, rewards={"max_steps": max_steps})
+    return Rat(world, preset, rng=np.random.default_rng(seed), **kw)
+
+
+# -- golden trajectories ------------------------------------------------------------------------------
+
+def _golden_run(preset):
+    rat = _rat(preset, seed=2024)
+    hist = rat.train(12, goal="A", record=[0, 1, 11])
+    return {
+        "steps": hist.episodes["steps"].tolist(),
+        "actions": {str(k): tr["action"].tolist() for k, tr in hist.traces.items()},
+        "depth": {str(k): tr["depth"].tolist() for k, tr in hist.traces.items()},
+        "total_reward": [round(float(x), 10) for x in hist.episodes["total_reward"]],
+        "q_sum": round(float(np.sum(rat.Q[np.isfinite(rat.Q)])), 8),
+    }
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_golden_trajectory(preset):
+    got = _golden_run(preset)
+    if os.environ.get("HCVSTR_UPDATE_GOLDEN"):
+        data = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
+        data[preset] = got
+        GOLDEN.parent.mkdir(exist_ok=True)
+        GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True))
+    want = json.loads(GOLDEN.read_text())[preset]
+    assert got["steps"] == want["steps"]
+    assert got["actions"] == want["actions"]
+    assert got["depth"] == want["depth"]
+    assert got["total_reward"] == pytest.approx(want["total_reward"], abs=1e-9)
+    assert got["q_sum"] == pytest.approx(want["q_sum"], abs=1e-6)
+
+
+# -- determinism --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("preset", ["sarsa", "dyna-q", "vte-dyna-q"])
+def test_same_seed_same_run_bit_for_bit(preset):
+    runs = []
+    for _ in range(2):
+        rat = _rat(preset, seed=11, layout=ROOM)
+        hist = rat.train(15, goal="G", record=[14])
+        runs.append((rat.Q.copy(), hist))
+    (q1, h1), (q2, h2) = runs
+    np.testing.assert_array_equal(q1, q2)
+    for k in h1.episodes:
+        np.testing.assert_array_equal(h1.episodes[k], h2.episodes[k])
+    for k in h1.events:
+        np.testing.assert_array_equal(h1.events[k], h2.events[k])
+    np.testing.assert_array_equal(h1.traces[14]["branch_states"], h2.traces[14]["branch_states"])
+    other = _rat(preset, seed=12, layout=ROOM).train(15, goal="G")
+    assert not np.array_equal(other.episodes["steps"], h1.episodes["steps"])
+
+
+def test_blocks_and_single_episodes_give_the_same_run():
+    a, b = _rat("vte-dyna-q", seed=3), _rat("vte-dyna-q", seed=3)
+    ha = a.train(20, goal="A")
+    steps = [b.run_episode("A", episode=k, n_episodes=20).steps for k in range(20)]
+    assert steps == ha.episodes["steps"].tolist()
+    np.testing.assert_array_equal(a.Q, b.Q)
+
+
+# -- the TD rules in the loop ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("preset", ["sarsa", "q-learning", "vte-dyna-q"])
+def test_first_real_step_updates_q_by_alpha_times_reward(preset):
+    """From all-zero values every rule's first target is r (next values are 0)."""
+    rat = _rat(preset, seed=1, max_steps=1)
+    ep = rat.run_episode("A", record=True, epsilon=0.0)
+    s, a, r = ep.trace["state"][0], ep.trace["action"][0], ep.trace["reward"][0]
+    assert rat.Q[s, a] == pytest.approx(0.1 * r)
+    finite = np.isfinite(rat.Q)
+    assert np.count_nonzero(rat.Q[finite]) == 1
+
+
+def test_sarsa_bootstraps_on_the_action_it_takes_next():
+    rat = _rat("sarsa", seed=4, max_steps=2, params={"alpha": 0.5, "gamma": 0.9})
+    rat.Q[np.isfinite(rat.Q)] = 0.0
+    ep = rat.run_episode("A", record=True, epsilon=1.0)
+    (s0, s1), (a0, a1), (r0, r1) = ep.trace["state"], ep.trace["action"], ep.trace["reward"]
+    assert (s0, a0) != (s1, a1)                 # this seed's two steps are different pairs
+    # the first update used Q(s1, a1) = 0 (SARSA); the cut-off step's update waited for the
+    # decision at the cut-off state, whose value is still 0 too
+    assert rat.Q[s0, a0] == pytest.approx(0.5 * r0)
+    assert rat.Q[s1, a1] == pytest.approx(0.5 * r1)
+
+
+# -- seeded learning outcomes ---------------------------------------------------------------------------
+
+def _episodes_to_criterion(steps, optimum, slack=2, run=3):
+    """First episode that starts ``run`` consecutive episodes within ``optimum + slack`` steps."""
+    ok = steps <= optimum + slack
+    for k in range(len(steps) - run + 1):
+        if ok[k:k + run].all():
+            return k
+    return len(steps)
+
+
+def test_dyna_q_learns_in_fewer_episodes_than_sarsa():
+    """Over 12 seeds on a 8×5 room with a wall, one-sided Mann-Whitney p < 0.01.
+
+    Measured when written: Dyna-Q 44.6 episodes to criterion on average, SARSA 67.8.
+    """
+    world = GridWorld(ROOM, rewards={"max_steps": 300})
+    opt = shortest_path_length(world.layout.free, world.layout.start, world.layout.places["G"])
+    result = {}
+    for preset in ("dyna-q", "sarsa"):
+        result[preset] = [_episodes_to_criterion(
+            Rat(world, preset, rng=np.random.default_rng(seed)).train(80, "G").episodes["steps"],
+            opt) for seed in range(12)]
+    assert np.mean(result["dyna-q"]) < np.mean(result["sarsa"]) - 10
+    assert stats.mannwhitneyu(result["dyna-q"], result["sarsa"], alternative="less").pvalue < 0.01
+
+
+def test_vte_sweep_depth_falls_with_training():
+    """T-maze, 10 seeds: mean depth over the first 10 trials above that over the last 10, in every
+    rat (when written: about 1.25 → 1.00)."""
+    first, last = [], []
+    for seed in range(10):
+        d = _rat("vte-dyna-q", seed=100 + seed).train(50, goal="A").episodes["sweep_depth_mean"]
+        first.append(d[:10].mean())
+        last.append(d[-10:].mean())
+    assert all(f > l for f, l in zip(first, last, strict=True))
+    assert np.mean(first) - np.mean(last) > 0.1
+
+
+def test_vte_dyna_q_learns_the_tmaze():
+    reached = [_rat("vte-dyna-q", seed=s).train(40, goal="A").episodes for s in range(10)]
+    assert np.mean([e["reached_goal"][-10:].mean() for e in reached]) == 1.0
+    assert np.mean([e["steps"][-10:].mean() for e in reached]) < 5.5      # optimum: 5
+
+
+# -- lesions ----------------------------------------------------------------------------------------------
+
+def test_hippocampus_lesion_zero_equals_intact_bit_for_bit():
+    intact = _rat("vte-dyna-q", seed=5, layout=ROOM)
+    sham = _rat("vte-dyna-q", seed=5, layout=ROOM, lesion={"hippocampus": 0.0})
+    h1, h2 = intact.train(20, "G"), sham.train(20, "G")
+    np.testing.assert_array_equal(intact.Q, sham.Q)
+    for k in h1.episodes:
+        np.testing.assert_array_equal(h1.episodes[k], h2.episodes[k])
+
+
+def test_full_hippocampus_lesion_leaves_no_model_no_sweep_no_replay():
+    rat = _rat("vte-dyna-q", seed=5, layout=ROOM, lesion={"hippocampus": 1.0})
+    hist = rat.train(20, "G", record=[19])
+    hc = rat.hippocampus
+    assert not hc.alive_cell.any()
+    assert hc.n_experienced == 0 and hc.total.sum() == 0       # nothing encoded, nothing to replay
+    assert np.all(hist.episodes["sweep_depth_mean"] == 1.0)     # never beyond depth 1
+    assert np.all(hist.traces[19]["branch_states"] == -1)       # no theta sequences
+    assert np.all(hist.events["depth"] == 1)
+    # the dorsal striatum still learns from real experience (a model-free habit)
+    assert np.count_nonzero(rat.Q[np.isfinite(rat.Q)]) > 0
+
+
+def test_partial_hippocampus_lesion_loses_states_from_the_model():
+    rat = _rat("vte-dyna-q", seed=6, layout=ROOM, lesion={"hippocampus": 0.5})
+    rat.train(30, "G")
+    hc, w = rat.hippocampus, rat.world
+    silenced = ~hc.alive_cell
+    assert silenced.sum() == round(0.5 * w.n_cells)
+    known = hc.total > 0
+    from_silenced = known[np.nonzero(silenced)[0]]
+    assert not from_silenced.any()                             # no transition from a silenced cell
+    pred = hc.predicted_table()
+    assert not np.isin(pred[pred >= 0] % w.n_cells, np.nonzero(silenced)[0]).any()
+
+
+def test_ventral_striatum_lesion_removes_certainty_and_sweeps_to_max_depth():
+    """Without certainty the paper's model is exactly its no-certainty variant, but blind."""
+    lesioned = _rat("vte-dyna-q", seed=8, layout=ROOM, lesion={"ventral_striatum": True})
+    variant = _rat("vte-no-certainty", seed=8, layout=ROOM)
+    h1, h2 = lesioned.train(25, "G"), variant.train(25, "G")
+    np.testing.assert_array_equal(h1.episodes["steps"], h2.episodes["steps"])
+    np.testing.assert_array_equal(lesioned.Q, variant.Q)
+    assert np.isnan(h1.episodes["certainty_mean"]).all()        # the signal is absent downstream
+    assert np.isnan(h1.events["certainty"]).all() and h1.events["vte"].all()
+    assert not np.isnan(h2.episodes["certainty_mean"]).any()
+
+
+def test_dorsal_striatum_lesion_has_no_habit_values_but_still_finds_the_goal():
+    rat = _rat("vte-dyna-q", seed=9, lesion={"dorsal_striatum": True})
+    hist = rat.train(40, "A")
+    finite = np.isfinite(rat.Q)
+    assert np.all(rat.Q[finite] == 0.0)                        # Q never learned nor replayed
+    assert rat.V is rat.hippocampus.r_hat                      # decisions read the model
+    assert hist.episodes["reached_goal"][-10:].all()
+    assert hist.episodes["steps"][-10:].mean() < 8
+
+
+def test_bad_algorithm_and_lesion():
+    w = GridWorld(TMAZE)
+    with pytest.raises(ConfigError, match="unknown 'dyna_q' .did you mean 'dyna-q'"):
+        Rat(w, "dyna_q", rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="hipocampus: unknown area .did you mean 'hippocampus'"):
+        Rat(w, lesion={"hipocampus": 1.0}, rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match=r"a number in \[0, 1\], got 1.5"):
+        Lesion.from_mapping({"hippocampus": 1.5})
+    with pytest.raises(ConfigError, match="alpha: expected a number in .0,1., got 0"):
+        Rat(w, params={"alpha": 0}, rng=np.random.default_rng(0))
+    with pytest.raises(TypeError, match="numpy.random.Generator"):
+        Rat(w, rng=np.random.RandomState(0))
