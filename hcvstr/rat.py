@@ -628,6 +628,10 @@ class Rat:
         goal_cells = np.array([w.cell(g) for g in goals], dtype=np.int64)
         start_cells = np.array([w.cell(x) for x in starts] if starts is not None
                                else [w.start_cell] * n, dtype=np.int64)
+        if np.any(start_cells == goal_cells):
+            e = int(np.argmax(start_cells == goal_cells))
+            raise ConfigError(f"episode {e}: the start is the goal {goals[e]!r}; the goal is "
+                              "rewarded on entering it")
         ctx = np.array(contexts if contexts is not None else [0] * n, dtype=np.int64)
         if ctx.size and (ctx.min() < 0 or ctx.max() >= w.n_contexts):
             raise ConfigError(f"context outside 0..{w.n_contexts - 1}")

@@ -587,7 +587,7 @@ class GridWorld:
         return (self.mv_off.copy(), self.mv_dir.copy(), self.mv_acc.copy(), self.occ.copy())
 
     # -- places, states and goals ---------------------------------------------------------------
-    def cell(self, where: str | int | tuple[int, int]) -> int:
+    def cell(self, where: str | int | tuple[int, int] | list[int]) -> int:
         """Cell index of a named place, ``"S"``, an ``(x, y)`` pair, or a cell index."""
         if isinstance(where, str):
             if where == "S":
@@ -597,7 +597,9 @@ class GridWorld:
                        f"{', '.join(repr(p) for p in self.places) or 'no places'} (and 'S')")
                 raise ConfigError(msg)
             return self.places[where]
-        if isinstance(where, tuple):
+        if isinstance(where, (tuple, list)):
+            if len(where) != 2:
+                raise ConfigError(f"expected a place name or [x, y], got {where!r}")
             x, y = where
             c = int(self.cell_of[y, x]) if 0 <= y < self.height and 0 <= x < self.width else -1
             if c < 0:
@@ -685,10 +687,24 @@ class GridWorld:
         if not 0 <= context < self.n_contexts:
             raise ConfigError(f"context {context} outside 0..{self.n_contexts - 1}")
         self._goal_arrays = self.goal_arrays(goal, terminals)
-        self._robot_cell = self.cell(start)
+        self._robot_cell = self.check_start(start, goal)
         self._context = context
         self._t = 0
         return self.state(self._robot_cell, context)
+
+    def check_start(self, start: str | int, goal: str | int) -> int:
+        """Cell of ``start``, refusing a start on the goal or under a moving obstacle."""
+        c = self.cell(start)
+        if c == self.cell(goal):
+            raise ConfigError(f"start {start!r} is the goal; the goal is rewarded on entering it")
+        if self.occ[self.cell_y[c], self.cell_x[c]] > 0:
+            raise ConfigError(f"start {start!r} is under a moving obstacle now")
+        return c
+
+    @property
+    def robot_cell(self) -> int:
+        """The robot's cell in the Python-level stepping API (:meth:`reset`, :meth:`step`)."""
+        return self._robot_cell
 
     def action_mask(self) -> np.ndarray:
         """Actions choosable now (uint8, shape (8,)), the corner rule applied with the movers."""
@@ -707,6 +723,8 @@ class GridWorld:
         if self._goal_arrays is None:
             raise RuntimeError("call reset() before step()")
         a = int(action)
+        if not 0 <= a < 8:
+            raise ValueError(f"action {action!r} outside 0..7 ({', '.join(ACTIONS)})")
         cell = self._robot_cell
         allowed = self.action_mask()
         advance_movers(self.mv_origin, self.mv_unit, self.mv_len, self.mv_size, self.mv_speed,

@@ -269,3 +269,15 @@ def test_overlapping_tracks_are_refused():
     room = "#######\n#S....#\n#.....#\n#.....#\n#######"
     with pytest.raises(ConfigError, match=r"crosses the track of maze.movers\[0\]"):
         GridWorld(room, movers=[Mover((1, 1), ((3, 1), (3, 3))), Mover((1, 1), ((2, 2), (5, 2)))])
+
+
+def test_python_stepping_refuses_bad_actions_and_starts():
+    world = GridWorld(CORRIDOR, movers=[Mover((1, 1), ((4, 1), (6, 1)))])
+    world.reset(goal=(8, 1))
+    with pytest.raises(ValueError, match="outside 0..7"):
+        world.step(-1)
+    with pytest.raises(ConfigError, match="is the goal"):
+        world.reset(goal=(8, 1), start=[8, 1])
+    with pytest.raises(ConfigError, match="under a moving obstacle"):
+        world.reset(goal=(8, 1), start=[4, 1])
+    assert world.cell([2, 1]) == world.cell((2, 1))
