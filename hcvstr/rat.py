@@ -57,7 +57,6 @@ from .hippocampus import (
     expected_max_next,
     model_update,
     sample_slot,
-    single_outcome,
     sweep,
 )
 from .params import AgentParams, ConfigError, did_you_mean, from_mapping
@@ -170,7 +169,7 @@ _SQRT2 = np.sqrt(2.0)
 
 @njit(cache=True)
 def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
-            counts, total, best_slot, done_m, sweeping, gate, vstr_on, mode, absorbing,
+            counts, total, best_slot, multi, done_m, sweeping, gate, vstr_on, mode, absorbing,
             max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums, branch):
     """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``."""
     if has_movers:
@@ -179,7 +178,7 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
         for i in range(8):
             valid[i] = choosable_cell[cell, i]
     if sweeping:
-        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, done_m, mode,
+        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, mode,
                              absorbing, max_depth, depth_gamma, beta, sweep_cert_thr, gate,
                              vstr_on, rng, sums, branch)
         if gate and vstr_on and c >= sweep_cert_thr:
@@ -194,7 +193,7 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
 
 
 @njit(cache=True)
-def _replay(n, rule, Q, succ, counts, total, best_slot, reward_m, done_m,
+def _replay(n, rule, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
             exp_pair, n_exp, alpha, gamma, rng):
     """Dyna planning: n updates on uniformly drawn experienced (s, a) through the model."""
     m = n_exp[0]
@@ -205,12 +204,12 @@ def _replay(n, rule, Q, succ, counts, total, best_slot, reward_m, done_m,
         s = p >> 3
         a = p & 7
         k = best_slot[s, a]                        # re-live (s, a) in the model
-        if not single_outcome(s, a, counts, total, best_slot):
+        if multi[s, a]:
             k = sample_slot(s, a, counts, total, best_slot, rng.random())
         r = reward_m[s, a, k]
         if rule == RULE_EXPECTED:
-            target = r + gamma * expected_max_next(s, a, counts, total, best_slot, done_m, succ,
-                                                   Q)
+            target = r + gamma * expected_max_next(s, a, counts, total, best_slot, multi,
+                                                   done_m, succ, Q)
         elif done_m[s, a, k]:
             target = r
         else:
@@ -223,7 +222,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                 mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
                 start_cell, context, goal_cell, phi, terminal_r, place_id, choice_cells,
                 max_steps, r_obs, r_0, potential, shaping_gamma,
-                Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+                Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
                 alive_cell,
                 rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
                 depth_gamma, beta, sweep_cert_thr, epsilon, n_plan, plan_per_step,
@@ -269,7 +268,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             break
         # -- Algorithm 1: choose the action at s ---------------------------------------------------
         a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
-                                  occ, counts, total, best_slot, done_m, sweeping, gate,
+                                  occ, counts, total, best_slot, multi, done_m, sweeping, gate,
                                   vstr_on, mode, absorbing, max_depth, depth_gamma, beta,
                                   sweep_cert_thr, epsilon, rng, valid, sums, branch)
         if pending:
@@ -326,8 +325,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
         steps = t + 1
         # -- hippocampus: encode the transition ------------------------------------------------
         if alive_cell[cell] and alive_cell[new_cell]:
-            model_update(s, a, k, r, done, counts, total, best_slot, reward_m, done_m, r_hat,
-                         exp_pair, n_exp)
+            model_update(s, a, k, r, done, counts, total, best_slot, multi, reward_m, done_m,
+                         r_hat, exp_pair, n_exp)
         # -- dorsal striatum: learn ----------------------------------------------------------------
         if learn_q:
             if rule == RULE_SARSA and not done:
@@ -336,15 +335,15 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                 pa = a
                 pr = r
             elif rule == RULE_EXPECTED and total[s, a] > 0:
-                target = r + gamma * expected_max_next(s, a, counts, total, best_slot, done_m,
-                                                       succ, Q)
+                target = r + gamma * expected_max_next(s, a, counts, total, best_slot, multi,
+                                                       done_m, succ, Q)
                 td_update(Q, s, a, target, alpha)
             elif done:
                 td_update(Q, s, a, r, alpha)
             else:
                 td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
             if plan_per_step:
-                _replay(n_plan, rule, Q, succ, counts, total, best_slot, reward_m,
+                _replay(n_plan, rule, Q, succ, counts, total, best_slot, multi, reward_m,
                         done_m, exp_pair, n_exp, alpha, gamma, rng)
         cell = new_cell
         s = s2
@@ -352,7 +351,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             reached = new_cell == goal_cell
             break
     if plan_per_episode and reached and learn_q:
-        _replay(n_plan * steps, rule, Q, succ, counts, total, best_slot, reward_m,
+        _replay(n_plan * steps, rule, Q, succ, counts, total, best_slot, multi, reward_m,
                 done_m, exp_pair, n_exp, alpha, gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0
@@ -373,7 +372,7 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
               mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
               start_cells, contexts, goal_cells, table, phi_tab, term_tab, place_id,
               choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
-              Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+              Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
               alive_cell,
               rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
               depth_gamma, beta, sweep_cert_thr, epsilons, n_plan, plan_per_step,
@@ -400,7 +399,7 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                     mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
                     start_cells[e], contexts[e], goal_cells[e], phi_tab[g], term_tab[g],
                     place_id, choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
-                    Q, V, counts, total, best_slot, reward_m, done_m, r_hat, exp_pair, n_exp,
+                    Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
                     alive_cell,
                     rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha,
                     gamma, depth_gamma, beta, sweep_cert_thr, epsilons[e], n_plan,
@@ -661,7 +660,7 @@ class Rat:
                 start_cells[e:end], ctx[e:end], goal_cells[e:end], table[e:end], phi_tab,
                 term_tab, w.place_id, w.choice_cells, rw.max_steps, rw.r_obs, rw.r_0,
                 rw.reward_form == "potential", rw.shaping_gamma,
-                self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.reward, hc.done,
+                self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.multi, hc.reward, hc.done,
                 hc.r_hat, hc.exp_pair, hc.n_exp, hc.alive_cell,
                 self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
                 self.mode, p.sweep_branch_end == "absorbing", max(1, p.max_depth), p.alpha,

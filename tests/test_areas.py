@@ -11,8 +11,14 @@ import numpy as np
 import pytest
 
 from hcvstr import GridWorld
-from hcvstr.dorsal_striatum import (argmax_random, epsilon_at, epsilon_greedy, initial_values,
-                                    max_q, td_update)
+from hcvstr.dorsal_striatum import (
+    argmax_random,
+    epsilon_at,
+    epsilon_greedy,
+    initial_values,
+    max_q,
+    td_update,
+)
 from hcvstr.hippocampus import Hippocampus, expected_max_next
 from hcvstr.ventral_striatum import certainty, softmax, sweep_should_stop
 from hcvstr.worlds import ACTIONS
@@ -29,7 +35,7 @@ TEE = """
 """
 
 
-# -- ventral striatum -------------------------------------------------------------------------------
+# -- ventral striatum -----------------------------------------------------------------------------
 
 def test_certainty_is_p1_minus_p2():
     v = np.array([1.0, 0.0, 0, 0, 0, 0, 0, 0])
@@ -56,7 +62,7 @@ def test_certainty_edge_cases():
     assert sweep_should_stop(0.2, 0.2) and not sweep_should_stop(0.19, 0.2)
 
 
-# -- dorsal striatum ---------------------------------------------------------------------------------
+# -- dorsal striatum ------------------------------------------------------------------------------
 
 def test_epsilon_schedule_is_linear_from_start_to_final():
     assert epsilon_at(0, 100, 0.5, 0.01) == 0.5
@@ -102,7 +108,7 @@ def test_epsilon_greedy_explores_at_rate_epsilon_over_valid_actions():
     assert abs(np.mean(picks == 0) - 0.7) < 0.015
 
 
-# -- hippocampus: the count model ----------------------------------------------------------------------
+# -- hippocampus: the count model -----------------------------------------------------------------
 
 def test_transition_probabilities_from_counts():
     w = GridWorld(TEE)
@@ -128,10 +134,10 @@ def test_expected_backup_weights_next_state_values_by_p():
     for _ in range(3):
         hc.observe(s4, N, s3, -0.1, False)
     hc.observe(s4, N, s4, -1.0, False)
-    got = expected_max_next(s4, N, hc.counts, hc.total, hc.best_slot, hc.done, w.succ, Q)
+    got = expected_max_next(s4, N, hc.counts, hc.total, hc.best_slot, hc.multi, hc.done, w.succ, Q)
     assert got == pytest.approx(0.75 * 2.0 + 0.25 * 4.0)
     hc.observe(s3, N, w.state(1), -0.1, True)               # a terminal outcome counts 0
-    got = expected_max_next(s3, N, hc.counts, hc.total, hc.best_slot, hc.done, w.succ, Q)
+    got = expected_max_next(s3, N, hc.counts, hc.total, hc.best_slot, hc.multi, hc.done, w.succ, Q)
     assert got == 0.0
 
 
@@ -142,8 +148,8 @@ def _open_room(side):
 
 
 def _model_bytes(hc):
-    return sum(a.nbytes for a in (hc.counts, hc.total, hc.best_slot, hc.reward, hc.done,
-                                  hc.r_hat, hc.exp_pair))
+    return sum(a.nbytes for a in (hc.counts, hc.total, hc.best_slot, hc.multi, hc.reward,
+                                  hc.done, hc.r_hat, hc.exp_pair))
 
 
 def test_model_memory_is_states_times_actions():
@@ -167,7 +173,7 @@ def test_place_cells_read_out_and_decode():
     assert np.isnan(hc.decode(act[1:])).all()
 
 
-# -- hippocampus: the forward sweep ------------------------------------------------------------------
+# -- hippocampus: the forward sweep ---------------------------------------------------------------
 
 def _tee_with_model():
     """A hand-set Q table and model on the T maze (goal A terminal)."""

@@ -34,7 +34,7 @@ def _rat(preset="vte-dyna-q", seed=0, layout=TMAZE, max_steps=100, **kw):
     return Rat(world, preset, rng=np.random.default_rng(seed), **kw)
 
 
-# -- golden trajectories ------------------------------------------------------------------------------
+# -- golden trajectories --------------------------------------------------------------------------
 
 def _golden_run(preset):
     rat = _rat(preset, seed=2024)
@@ -64,7 +64,7 @@ def test_golden_trajectory(preset):
     assert got["q_sum"] == pytest.approx(want["q_sum"], abs=1e-6)
 
 
-# -- determinism --------------------------------------------------------------------------------------
+# -- determinism ----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("preset", ["sarsa", "dyna-q", "vte-dyna-q"])
 def test_same_seed_same_run_bit_for_bit(preset):
@@ -92,7 +92,7 @@ def test_blocks_and_single_episodes_give_the_same_run():
     np.testing.assert_array_equal(a.Q, b.Q)
 
 
-# -- the TD rules in the loop ---------------------------------------------------------------------------
+# -- the TD rules in the loop ---------------------------------------------------------------------
 
 @pytest.mark.parametrize("preset", ["sarsa", "q-learning", "vte-dyna-q"])
 def test_first_real_step_updates_q_by_alpha_times_reward(preset):
@@ -117,7 +117,7 @@ def test_sarsa_bootstraps_on_the_action_it_takes_next():
     assert rat.Q[s1, a1] == pytest.approx(0.5 * r1)
 
 
-# -- seeded learning outcomes ---------------------------------------------------------------------------
+# -- seeded learning outcomes ---------------------------------------------------------------------
 
 def _episodes_to_criterion(steps, optimum, slack=2, run=3):
     """First episode that starts ``run`` consecutive episodes within ``optimum + slack`` steps."""
@@ -152,7 +152,7 @@ def test_vte_sweep_depth_falls_with_training():
         d = _rat("vte-dyna-q", seed=100 + seed).train(50, goal="A").episodes["sweep_depth_mean"]
         first.append(d[:10].mean())
         last.append(d[-10:].mean())
-    assert all(f > l for f, l in zip(first, last, strict=True))
+    assert all(a > b for a, b in zip(first, last, strict=True))
     assert np.mean(first) - np.mean(last) > 0.1
 
 
@@ -162,7 +162,7 @@ def test_vte_dyna_q_learns_the_tmaze():
     assert np.mean([e["steps"][-10:].mean() for e in reached]) < 5.5      # optimum: 5
 
 
-# -- lesions ----------------------------------------------------------------------------------------------
+# -- lesions --------------------------------------------------------------------------------------
 
 def test_hippocampus_lesion_zero_equals_intact_bit_for_bit():
     intact = _rat("vte-dyna-q", seed=5, layout=ROOM)

@@ -65,7 +65,7 @@ def test_shortest_path_length():
     assert shortest_path_length(lay.free, lay.start, lay.start) == 0
 
 
-# -- the eight actions and the corner rule -----------------------------------------------------------
+# -- the eight actions and the corner rule --------------------------------------------------------
 
 def test_action_geometry():
     assert ACTIONS == ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
@@ -107,7 +107,7 @@ def test_collision_keeps_the_robot_in_place_and_costs_r_obs():
     assert s == s0 and r == -2.5 and info["collided"] and not term and not trunc
 
 
-# -- rewards ------------------------------------------------------------------------------------------
+# -- rewards --------------------------------------------------------------------------------------
 
 def test_gaussian_reward_on_given_cells():
     world = GridWorld(TMAZE, rewards={"r_0": -0.3, "lam": 0.2, "sigma": 2.0, "r_goal": 7.0})
@@ -170,7 +170,7 @@ def test_bad_reward_parameter():
         GridWorld(TMAZE, rewards={"max_steps": -4})
 
 
-# -- the true model -------------------------------------------------------------------------------------
+# -- the true model -------------------------------------------------------------------------------
 
 def test_transition_table_of_the_static_world():
     world = GridWorld(TMAZE, n_contexts=2)
@@ -182,7 +182,7 @@ def test_transition_table_of_the_static_world():
     assert world.n_states == 2 * world.n_cells
 
 
-# -- moving obstacles -------------------------------------------------------------------------------------
+# -- moving obstacles -----------------------------------------------------------------------------
 
 CORRIDOR = """
 ##########
