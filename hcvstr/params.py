@@ -88,9 +88,10 @@ class AgentParams:
         the value of its last step at every further depth (compared fairly), or stops adding.
     n_plan : int, default=20
         Dyna replays per real step (Dyna's n).
-    plan_cadence : {"auto", "per-step", "per-episode"}, default="auto"
+    plan_cadence : {"auto", "per-step", "per-episode", "after-goal"}, default="auto"
         When replays happen; ``"auto"`` is the preset's own (per-step for textbook Dyna-Q,
-        per-episode after reaching the goal for the paper's model).
+        per-episode for the paper's model, as in its Algorithm 2 where the replay loop follows
+        every episode); ``"after-goal"`` replays only after an episode that reached the goal.
     place_field_sigma : float, default=1.0
         Width (standard deviation, in cells) of each place cell's Gaussian field.
     """
@@ -123,9 +124,10 @@ class AgentParams:
     n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
                      doc="Dyna replays per real step of experience")
     plan_cadence: str = _p("auto", symbol="", units="", example='"per-episode"',
-                           check="choice:auto|per-step|per-episode",
-                           doc="replay after every step, or after a rewarded episode "
-                               "(n_plan × its steps); auto: the preset's own")
+                           check="choice:auto|per-step|per-episode|after-goal",
+                           doc="replay after every step, after every episode (n_plan × its "
+                               "steps), or only after an episode that reached the goal; auto: "
+                               "the preset's own")
     place_field_sigma: float = _p(1.0, symbol="σ_pf", units="cells", check="float>0",
                                   example="1.0", doc="width of each place cell's Gaussian field")
 

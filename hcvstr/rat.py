@@ -9,7 +9,7 @@ preset              TD rule        action selection       certainty  Dyna replay
 ``q-learning``      Q-learning     ε-greedy on Q(s_t, ·)  recorded   none
 ``dyna-q``          Q-learning     ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step
 ``vte-dyna-q``      model-based    sweep, stop when       gates the  ``n_plan`` × steps after
-                                   certain, else ε-greedy sweep      a rewarded episode
+                                   certain, else ε-greedy sweep      each episode
 ``vte-no-certainty``model-based    sweep to Max_depth,    recorded   as ``vte-dyna-q``
                                    then ε-greedy
 ``no-sweep``        model-based    ε-greedy on Q(s_t, ·)  recorded   as ``vte-dyna-q``
@@ -98,7 +98,7 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            "textbook Dyna-Q: Q-learning plus n_plan model replays after every step"),
     Preset("vte-dyna-q", RULE_EXPECTED, True, True, True, "per-episode",
            "Huang et al. 2024: forward sweeps gated by ventral-striatal certainty, improved "
-           "ε-greedy, model-based backup, replay after a rewarded episode"),
+           "ε-greedy, model-based backup, replay after each episode"),
     Preset("vte-no-certainty", RULE_EXPECTED, True, False, True, "per-episode",
            "the paper's model without certainty assessment: sweep to max_depth, then ε-greedy"),
     Preset("no-sweep", RULE_EXPECTED, False, False, True, "per-episode",
@@ -226,7 +226,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                 alive_cell,
                 rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
                 depth_gamma, beta, sweep_cert_thr, epsilon, n_plan, plan_per_step,
-                plan_per_episode, rng,
+                plan_per_episode, plan_after_goal, rng,
                 record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
                 rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
                 ev_action, ev_delib, out):
@@ -236,8 +236,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
     for it, is applied); the decision is recorded; the obstacles move; the robot's move is
     resolved and rewarded; the hippocampus encodes the transition (unless a silenced cell is
     involved); the dorsal striatum updates Q (model-based backup where the model knows (s, a),
-    else the sample backup); Dyna replays if per-step. After a rewarded episode, per-episode
-    replays follow.
+    else the sample backup); Dyna replays if per-step. After the episode, ``n_plan`` × its steps
+    replays follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
     Decisions in choice-point cells are written to the event buffers; everything per step to the
     record buffers when ``record`` is set. ``out`` receives the summary (see ``S_*``).
     """
@@ -350,7 +350,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
         if done:
             reached = new_cell == goal_cell
             break
-    if plan_per_episode and reached and learn_q:
+    if learn_q and (plan_per_episode or (plan_after_goal and reached)):
         _replay(n_plan * steps, rule, Q, succ, counts, total, best_slot, multi, reward_m,
                 done_m, exp_pair, n_exp, alpha, gamma, rng)
     out[S_STEPS] = steps
@@ -376,7 +376,7 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
               alive_cell,
               rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
               depth_gamma, beta, sweep_cert_thr, epsilons, n_plan, plan_per_step,
-              plan_per_episode, rng,
+              plan_per_episode, plan_after_goal, rng,
               record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
               rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
               ev_action, ev_delib, summaries):
@@ -403,7 +403,7 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                     alive_cell,
                     rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha,
                     gamma, depth_gamma, beta, sweep_cert_thr, epsilons[e], n_plan,
-                    plan_per_step, plan_per_episode, rng,
+                    plan_per_step, plan_per_episode, plan_after_goal, rng,
                     rec_e, rec_state, rec_action, rec_reward, rec_depth, rec_cert1,
                     rec_cert, rec_collided, rec_branch, ev_step[n_ev:], ev_cell[n_ev:],
                     ev_depth[n_ev:], ev_cert1[n_ev:], ev_cert[n_ev:], ev_action[n_ev:],
@@ -591,6 +591,7 @@ class Rat:
         cadence = pre.cadence if p.plan_cadence == "auto" else p.plan_cadence
         self.plan_per_step = pre.plans and cadence == "per-step" and p.n_plan > 0
         self.plan_per_episode = pre.plans and cadence == "per-episode" and p.n_plan > 0
+        self.plan_after_goal = pre.plans and cadence == "after-goal" and p.n_plan > 0
         self.mode = SUCCESSOR_SAMPLE if p.sweep_successor == "sample" else SUCCESSOR_MOST_PROBABLE
 
     # -- episodes ----------------------------------------------------------------------------------
@@ -665,7 +666,7 @@ class Rat:
                 self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
                 self.mode, p.sweep_branch_end == "absorbing", max(1, p.max_depth), p.alpha,
                 p.gamma, p.depth_gamma, p.beta, p.sweep_cert_thr, eps[e:end], p.n_plan,
-                self.plan_per_step, self.plan_per_episode, self.rng,
+                self.plan_per_step, self.plan_per_episode, self.plan_after_goal, self.rng,
                 rec_now, rec["state"], rec["action"], rec["reward"], rec["depth"],
                 rec["certainty_first"], rec["certainty"], rec["collided"],
                 rec["branch_states"], ev["step"], ev["cell"], ev["depth"],

@@ -97,7 +97,7 @@ def test_blocks_and_single_episodes_give_the_same_run():
 @pytest.mark.parametrize("preset", ["sarsa", "q-learning", "vte-dyna-q"])
 def test_first_real_step_updates_q_by_alpha_times_reward(preset):
     """From all-zero values every rule's first target is r (next values are 0)."""
-    rat = _rat(preset, seed=1, max_steps=1)
+    rat = _rat(preset, seed=1, max_steps=1, params={"n_plan": 0})
     ep = rat.run_episode("A", record=True, epsilon=0.0)
     s, a, r = ep.trace["state"][0], ep.trace["action"][0], ep.trace["reward"][0]
     assert rat.Q[s, a] == pytest.approx(0.1 * r)
@@ -154,6 +154,25 @@ def test_vte_sweep_depth_falls_with_training():
         last.append(d[-10:].mean())
     assert all(a > b for a, b in zip(first, last, strict=True))
     assert np.mean(first) - np.mean(last) > 0.1
+
+
+def test_vte_dyna_q_relearns_after_the_goal_moves():
+    """Huang et al. Figure 12: sweeps deepen at the switch and recover. With replay only after
+    rewarded episodes ("after-goal") the rat, when written, never found the new goal in 50
+    trials; with replay after every episode (the default) it does within a few."""
+    world = GridWorld("#########\n#A.....B#\n####C####\n####.####\n####S####\n#########",
+                      rewards={"max_steps": 200})
+    steps, depth = [], []
+    for seed in range(8):
+        rat = Rat(world, "vte-dyna-q", rng=np.random.default_rng(seed))
+        eps = np.linspace(0.5, 0.01, 100, endpoint=False)
+        h = rat.run(["A"] * 50 + ["B"] * 50, epsilons=eps)
+        steps.append(h.episodes["steps"])
+        depth.append(h.episodes["sweep_depth_mean"])
+    steps, depth = np.array(steps), np.array(depth)
+    assert steps[:, 90:].mean() < 7                            # the new goal is learned (opt: 6)
+    before, after, late = depth[:, 40:50].mean(), depth[:, 50:55].mean(), depth[:, 90:].mean()
+    assert after > before + 0.5 and late < after               # deliberation returns, then fades
 
 
 def test_vte_dyna_q_learns_the_tmaze():
