@@ -1,0 +1,649 @@
+"""Protocol files: one TOML file states one rat experiment; this module reads and checks it.
+
+A protocol names the maze, the agent, the phases of training, the groups (sham, lesion, other
+algorithms) and the cohort; ``docs/protocols.md`` documents every key with examples. Files are
+read with the standard library's :mod:`tomllib` and never evaluated. Every problem raises one
+:class:`~hcvstr.params.ConfigError` whose message stands on its own line::
+
+    tmaze.toml:14: phases[0].goal: expected a named place of the maze ('A', 'B'), got 'D'
+    (e.g. goal = "A")
+
+(on one line): the file, the line where the key is (found by searching the text), the key, what was
+expected and a correct example; unknown keys come with a "did you mean" suggestion.
+
+Examples
+--------
+>>> from hcvstr.protocol import load_protocol
+>>> p = load_protocol("tmaze_reversal")                        # a shipped protocol, by name
+>>> p.n_episodes, [g.name for g in p.groups]                   # doctest: +SKIP
+(100, ['vte-dyna-q'])
+"""
+
+from __future__ import annotations
+
+# basic
+import dataclasses
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+# hcvstr
+from .params import AgentParams, ConfigError, RewardParams, did_you_mean, from_mapping
+from .rat import PRESETS, Lesion
+from .worlds import GridWorld, Layout, Mover, parse_layout
+
+__all__ = [
+    "SHIPPED_DIR",
+    "Switch",
+    "Phase",
+    "Group",
+    "Protocol",
+    "shipped_protocols",
+    "resolve_protocol",
+    "load_protocol",
+    "parse_protocol",
+]
+
+#: Where the shipped protocols live (the repository's top-level ``protocols/``).
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "protocols"
+
+_TABLES = ("protocol", "maze", "agent", "phases", "groups", "cohort", "record")
+_PROTOCOL_KEYS = ("name", "description", "references")
+_MAZE_KEYS = ("layout", "movers") + tuple(f.name for f in dataclasses.fields(RewardParams))
+_AGENT_KEYS = ("algorithm",) + tuple(f.name for f in dataclasses.fields(AgentParams))
+_PHASE_KEYS = ("name", "episodes", "goal", "goals", "switch", "cued_goals", "start",
+               "trial_ends")
+_SWITCH_KEYS = ("after_consecutive_correct", "every")
+_GROUP_KEYS = ("name", "agent", "lesion")
+_COHORT_KEYS = ("subjects", "seed")
+_RECORD_KEYS = ("episodes",)
+TRIAL_ENDS = ("at-goal", "at-choice")
+
+
+@dataclass(frozen=True)
+class Switch:
+    """When a serial reversal moves the reward to the next place of ``goals``.
+
+    Attributes
+    ----------
+    rule : {"after_consecutive_correct", "every"}
+        After ``n`` correct trials in a row, or every ``n`` trials.
+    n : int
+        The criterion or the block length.
+    """
+
+    rule: str
+    n: int
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of training: consecutive episodes under one task rule.
+
+    Attributes
+    ----------
+    name : str
+        Shown in the dataset's ``phase`` coordinate.
+    episodes : int
+        Number of trials.
+    goals : tuple of str
+        The rewarded place (one entry), the serial-reversal sequence, or the cued places.
+    cued : bool
+        Whether a cue drawn per trial picks the goal among ``goals`` (cue-guided discrimination).
+    switch : Switch or None
+        The serial-reversal rule (only with several ``goals`` and no cue).
+    starts : tuple of str
+        Start places; with more than one, each trial's start is drawn uniformly.
+    trial_ends : {"at-goal", "at-choice"}
+        Whether a trial runs until the goal (or ``max_steps``), or ends at the first named place
+        entered (rewarded only if it is the goal).
+    """
+
+    name: str
+    episodes: int
+    goals: tuple[str, ...]
+    cued: bool = False
+    switch: Switch | None = None
+    starts: tuple[str, ...] = ("S",)
+    trial_ends: str = "at-goal"
+
+
+@dataclass(frozen=True)
+class Group:
+    """One group of subjects: an algorithm, its parameters and its lesion."""
+
+    name: str
+    algorithm: str
+    params: AgentParams
+    lesion: Lesion
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A validated protocol.
+
+    Attributes
+    ----------
+    name, description : str
+        From the ``[protocol]`` table.
+    references : tuple of str
+        Literature the protocol reproduces.
+    source : str
+        The file as named in messages.
+    text : str
+        The file's text, verbatim (stored in every dataset).
+    layout : Layout
+        The parsed maze.
+    rewards : RewardParams
+        Reward parameters and ``max_steps``.
+    movers : tuple of Mover
+        Moving obstacles.
+    agent : AgentParams
+        The ``[agent]`` table's parameters (before group overrides).
+    phases : tuple of Phase
+    groups : tuple of Group
+    subjects : int
+        Subjects per group.
+    seed : int
+        Root seed of the cohort.
+    record : tuple of int
+        Episode indices (across phases, sorted) whose trajectories are recorded.
+    cues : tuple of str
+        Every cued place of the protocol in order of first appearance; cue ``cues[i]`` is
+        context ``i + 1`` of the state (context 0: no cue).
+    episodes_scale : float
+        Factor applied to every phase's length by :meth:`shortened` (1.0 as written).
+    """
+
+    name: str
+    description: str
+    references: tuple[str, ...]
+    source: str
+    text: str
+    layout: Layout
+    rewards: RewardParams
+    movers: tuple[Mover, ...]
+    agent: AgentParams
+    phases: tuple[Phase, ...]
+    groups: tuple[Group, ...]
+    subjects: int
+    seed: int
+    record: tuple[int, ...] = ()
+    cues: tuple[str, ...] = ()
+    episodes_scale: float = 1.0
+
+    @property
+    def n_episodes(self) -> int:
+        """Episodes of the whole run (all phases)."""
+        return sum(p.episodes for p in self.phases)
+
+    @property
+    def n_subjects(self) -> int:
+        """Subjects of all groups."""
+        return self.subjects * len(self.groups)
+
+    @property
+    def phase_offsets(self) -> tuple[int, ...]:
+        """Index of the first episode of each phase."""
+        out, k = [], 0
+        for p in self.phases:
+            out.append(k)
+            k += p.episodes
+        return tuple(out)
+
+    @property
+    def sweep_depth(self) -> int:
+        """Length of the recorded sweep branches: the deepest sweep of any group (at least 1)."""
+        return max(max(1, g.params.max_depth) for g in self.groups)
+
+    def subject(self, index: int) -> tuple[int, int]:
+        """``(group index, index within the group)`` of a subject (groups in protocol order)."""
+        return divmod(index, self.subjects)
+
+    def world(self) -> GridWorld:
+        """A fresh world for one subject (its moving obstacles at the start of their tracks)."""
+        return GridWorld(self.layout, rewards=self.rewards, movers=self.movers,
+                         n_contexts=1 + len(self.cues), source=self.source)
+
+    def shortened(self, *, subjects: int | None = None, episodes_scale: float | None = None,
+                  seed: int | None = None) -> Protocol:
+        """The same experiment with fewer subjects, shorter phases, or another seed.
+
+        Parameters
+        ----------
+        subjects : int, optional
+            Subjects per group.
+        episodes_scale : float, optional
+            Each phase keeps ``max(1, round(episodes_scale × episodes))`` trials and each
+            ``switch.every`` block ``max(1, round(episodes_scale × every))``; a recorded episode
+            keeps its relative position within its phase.
+        seed : int, optional
+            Root seed.
+        """
+        out = self
+        if subjects is not None:
+            out = dataclasses.replace(out, subjects=subjects)
+        if seed is not None:
+            out = dataclasses.replace(out, seed=seed)
+        if episodes_scale is not None and episodes_scale != 1.0:
+            phases = []
+            for p in self.phases:
+                sw = p.switch
+                if sw is not None and sw.rule == "every":
+                    sw = Switch("every", max(1, round(episodes_scale * sw.n)))
+                phases.append(dataclasses.replace(
+                    p, episodes=max(1, round(episodes_scale * p.episodes)), switch=sw))
+            record = set()
+            for k in self.record:
+                i = max(i for i, o in enumerate(self.phase_offsets) if o <= k)
+                rel = (k - self.phase_offsets[i]) / self.phases[i].episodes
+                new_offset = sum(q.episodes for q in phases[:i])
+                record.add(new_offset + min(phases[i].episodes - 1,
+                                            math.floor(rel * phases[i].episodes)))
+            out = dataclasses.replace(out, phases=tuple(phases), record=tuple(sorted(record)),
+                                      episodes_scale=self.episodes_scale * episodes_scale)
+        return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Finding files
+# ----------------------------------------------------------------------------------------------
+
+def shipped_protocols() -> dict[str, Path]:
+    """The shipped protocols by name (file stem), sorted."""
+    return {p.stem: p for p in sorted(SHIPPED_DIR.glob("*.toml"))}
+
+
+def resolve_protocol(name_or_path: str | Path) -> Path:
+    """The file of a protocol given as a path or as a shipped protocol's name.
+
+    Raises
+    ------
+    ConfigError
+        If neither a file of that path nor a shipped protocol of that name exists.
+    """
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = shipped_protocols()
+    stem = path.name[:-5] if path.name.endswith(".toml") else path.name
+    if path.parent == Path(".") and stem in shipped:
+        return shipped[stem]
+    msg = (f"{name_or_path}: no such protocol file or shipped protocol"
+           f"{did_you_mean(stem, shipped)}; shipped: {', '.join(shipped) or 'none'}")
+    raise ConfigError(msg)
+
+
+def load_protocol(name_or_path: str | Path) -> Protocol:
+    """Read and validate a protocol file (a path or a shipped protocol's name).
+
+    Raises
+    ------
+    ConfigError
+        For a missing or unreadable file or any problem in its content.
+    """
+    path = resolve_protocol(name_or_path)
+    source = str(name_or_path) if Path(name_or_path).is_file() else str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{source}: cannot read the protocol ({err})") from None
+    return parse_protocol(text, source=source)
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation
+# ----------------------------------------------------------------------------------------------
+
+Key = tuple[str | int, ...]
+
+
+def _dotted(path: Key) -> str:
+    """``("phases", 1, "goal")`` → ``"phases[1].goal"``."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
+    return out
+
+
+def _fmt(value: Any) -> str:
+    """A value as it would look in TOML, for messages."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a table"
+    return repr(value)
+
+
+class _Locator:
+    """Line numbers of tables and keys, found by searching the TOML text."""
+
+    _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\- \"']+?)\s*\]\]?\s*(#.*)?$")
+
+    def __init__(self, text: str):
+        self.sections: dict[tuple[str, int], tuple[int, int]] = {}   # (table, n) → (first, end)
+        lines = text.splitlines()
+        self.lines = lines
+        counts: dict[str, int] = {}
+        current, first = ("", 0), 0
+        for i, line in enumerate(lines):
+            m = self._HEADER.match(line)
+            if not m:
+                continue
+            self.sections[current] = (first, i)
+            name = m.group(2).replace(" ", "")
+            n = counts.get(name, 0) if m.group(1) == "[[" else 0
+            counts[name] = n + 1
+            current, first = (name, n), i
+        self.sections[current] = (first, len(lines))
+
+    def line(self, path: Key) -> int | None:
+        """1-based line of ``path`` (a table, an array-of-tables entry or a key), if found."""
+        section, rest = ("", 0), [p for p in path if isinstance(p, str)]
+        for cut in range(len(path), 0, -1):    # the longest prefix that names a table header
+            head, n = path[:cut], 0
+            if isinstance(head[-1], int):
+                head, n = head[:-1], head[-1]
+            if any(isinstance(p, int) for p in head):
+                continue
+            if (".".join(head), n) in self.sections:
+                section = (".".join(head), n)
+                rest = [p for p in path[cut:] if isinstance(p, str)]
+                break
+        first, end = self.sections[section]
+        if not rest:
+            return first + 1 if section[0] else None
+        pattern = re.compile(rf"^\s*[\"']?{re.escape(rest[0])}[\"']?\s*[=.]")
+        for i in range(first, end):
+            if pattern.match(self.lines[i]):
+                return i + 1
+        return None
+
+
+class _Checker:
+    """Builds one-line messages for one file, with the line of each key."""
+
+    def __init__(self, source: str, text: str):
+        self.source = source
+        self.locate = _Locator(text)
+
+    def where(self, path: Key) -> str:
+        """``"file:line"`` (or just the file when the line is not found)."""
+        line = self.locate.line(path)
+        return f"{self.source}:{line}" if line else self.source
+
+    def error(self, path: Key, what: str) -> ConfigError:
+        """The error for ``path``: ``file:line: key: what``."""
+        return ConfigError(f"{self.where(path)}: {_dotted(path)}: {what}")
+
+    def expect(self, path: Key, expected: str, value: Any, example: str) -> ConfigError:
+        """The error for a wrong value."""
+        return self.error(path, f"expected {expected}, got {_fmt(value)} (e.g. {example})")
+
+    def table(self, data: Mapping, path: Key, allowed: Sequence[str], example: str,
+              required: Sequence[str] = ()) -> Mapping:
+        """Check that ``data`` is a table with known keys only and the required ones."""
+        if not isinstance(data, Mapping):
+            raise self.expect(path, "a table", data, example)
+        for key in data:
+            if key not in allowed:
+                raise self.error(path + (key,), f"unknown key{did_you_mean(key, allowed)}; "
+                                                f"expected one of {', '.join(allowed)}")
+        for key in required:
+            if key not in data:
+                raise self.error(path, f"missing key '{key}' (e.g. {example})")
+        return data
+
+    def integer(self, value: Any, path: Key, minimum: int, example: str) -> int:
+        """An integer ≥ ``minimum`` (a negative count is rejected here)."""
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.expect(path, f"an integer >= {minimum}", value, example)
+        return value
+
+    def string(self, value: Any, path: Key, example: str) -> str:
+        """A non-empty string."""
+        if not isinstance(value, str) or not value.strip():
+            raise self.expect(path, "a non-empty string", value, example)
+        return value
+
+    def strings(self, value: Any, path: Key, example: str, min_len: int = 0) -> tuple[str, ...]:
+        """A list of non-empty strings."""
+        ok = (isinstance(value, list) and len(value) >= min_len
+              and all(isinstance(v, str) and v for v in value))
+        if not ok:
+            what = "a list of strings" if min_len <= 1 else f"a list of at least {min_len} places"
+            raise self.expect(path, what, value, example)
+        return tuple(value)
+
+    def places(self, value: Any, path: Key, layout: Layout, example: str, *, min_len: int = 1,
+               allow_start: bool = False) -> tuple[str, ...]:
+        """Named places of the layout, given as one string or a list."""
+        names = value if isinstance(value, list) else [value]
+        known = sorted(layout.places) + (["S"] if allow_start else [])
+        if isinstance(value, list):
+            self.strings(value, path, example, min_len=min_len)
+        for name in names:
+            if not isinstance(name, str) or name not in known:
+                listing = ", ".join(repr(k) for k in known) or "none"
+                kind = "a named place of the maze or 'S'" if allow_start else \
+                    "a named place of the maze"
+                raise self.expect(path, f"{kind} ({listing})", name, example)
+        return tuple(names)
+
+
+def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
+    """Validate a protocol's TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The file's content.
+    source : str
+        The file as it should be named in messages.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the line, the key, what was expected and an example.
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        m = re.search(r"\(at line (\d+), column \d+\)", str(err))
+        where = f"{source}:{m.group(1)}" if m else source
+        raise ConfigError(f"{where}: not valid TOML: {err}") from None
+    ck = _Checker(source, text)
+    ck.table(data, (), _TABLES, '[protocol] name = "tmaze"',
+             required=("protocol", "maze", "phases", "groups", "cohort"))
+    for key in _TABLES:
+        if key in data and key not in ("phases", "groups"):
+            ck.table(data[key], (key,), {"protocol": _PROTOCOL_KEYS, "maze": _MAZE_KEYS,
+                                          "agent": _AGENT_KEYS, "cohort": _COHORT_KEYS,
+                                          "record": _RECORD_KEYS}[key], f"[{key}]")
+
+    meta = data["protocol"]
+    ck.table(meta, ("protocol",), _PROTOCOL_KEYS, 'name = "tmaze-reversal"', required=("name",))
+    name = ck.string(meta["name"], ("protocol", "name"), 'name = "tmaze-reversal"')
+    description = ck.string(meta.get("description", name), ("protocol", "description"),
+                            'description = "goal A, then goal B"')
+    references = ck.strings(meta.get("references", []), ("protocol", "references"),
+                            'references = ["Huang, Zhang & Ruan 2024, Biomimetics 9:315"]')
+
+    layout, rewards, movers = _maze(ck, data["maze"])
+    agent_table = dict(data.get("agent", {}))
+    algorithm = _algorithm(ck, agent_table.pop("algorithm", "vte-dyna-q"), ("agent", "algorithm"))
+    agent = _params(ck, agent_table, ("agent",))
+    phases, cues = _phases(ck, data["phases"], layout)
+    groups = _groups(ck, data["groups"], algorithm, agent_table)
+    cohort = data["cohort"]
+    ck.table(cohort, ("cohort",), _COHORT_KEYS, "subjects = 10", required=("subjects", "seed"))
+    subjects = ck.integer(cohort["subjects"], ("cohort", "subjects"), 1, "subjects = 10")
+    seed = ck.integer(cohort["seed"], ("cohort", "seed"), 0, "seed = 2024")
+    record = _record(ck, data.get("record", {}), sum(p.episodes for p in phases))
+    return Protocol(name=name, description=description, references=references, source=source,
+                    text=text, layout=layout, rewards=rewards, movers=movers, agent=agent,
+                    phases=phases, groups=groups, subjects=subjects, seed=seed, record=record,
+                    cues=cues)
+
+
+def _maze(ck: _Checker, maze: Mapping) -> tuple[Layout, RewardParams, tuple[Mover, ...]]:
+    """The ``[maze]`` table: layout, reward parameters, movers (checked by building a world)."""
+    example = 'layout = """\\n#####\\n#A.B#\\n##S##\\n#####\\n"""'
+    ck.table(maze, ("maze",), _MAZE_KEYS, example, required=("layout",))
+    layout = parse_layout(maze["layout"], source=f"{ck.where(('maze', 'layout'))}: maze.layout")
+    reward_values = {k: v for k, v in maze.items() if k not in ("layout", "movers")}
+    for key, value in reward_values.items():
+        from_mapping(RewardParams, {key: value}, source=ck.where(("maze", key)), prefix="maze.")
+    rewards = from_mapping(RewardParams, reward_values, source=ck.source, prefix="maze.")
+    raw = maze.get("movers", [])
+    mover_example = "[[maze.movers]] size = [3, 3], track = [[4, 10], [14, 10]], speed = 0.5"
+    if not isinstance(raw, list):
+        raise ck.expect(("maze", "movers"), "an array of tables", raw, mover_example)
+    movers = tuple(Mover.from_mapping(m, source=f"{ck.where(('maze', 'movers', i))}: "
+                                                f"maze.movers[{i}]")
+                   for i, m in enumerate(raw))
+    try:
+        GridWorld(layout, rewards=rewards, movers=movers, source=ck.source)
+    except ConfigError as err:                  # name the mover's line as well
+        msg = str(err)
+        m = re.search(r"maze\.movers\[(\d+)\]", msg)
+        if m:
+            prefix = f"{ck.source}: "
+            msg = msg.replace(prefix, f"{ck.where(('maze', 'movers', int(m.group(1))))}: ", 1)
+        raise ConfigError(msg) from None
+    return layout, rewards, movers
+
+
+def _algorithm(ck: _Checker, value: Any, path: Key) -> str:
+    """An agent preset name."""
+    if not isinstance(value, str) or value not in PRESETS:
+        hint = did_you_mean(value, PRESETS) if isinstance(value, str) else ""
+        raise ck.error(path, f"expected one of {', '.join(PRESETS)}, got {_fmt(value)}{hint} "
+                             f'(e.g. algorithm = "vte-dyna-q")')
+    return value
+
+
+def _params(ck: _Checker, values: Mapping, path: Key) -> AgentParams:
+    """Agent parameters, each key checked where it is written."""
+    prefix = _dotted(path) + "."
+    for key, value in values.items():
+        from_mapping(AgentParams, {key: value}, source=ck.where(path + (key,)), prefix=prefix)
+    return from_mapping(AgentParams, values, source=ck.source, prefix=prefix)
+
+
+def _phases(ck: _Checker, raw: Any, layout: Layout) -> tuple[tuple[Phase, ...], tuple[str, ...]]:
+    """The ``[[phases]]`` array and the protocol's cue list."""
+    example = '[[phases]] name = "goal-A", episodes = 50, goal = "A"'
+    if not isinstance(raw, list) or not raw:
+        raise ck.expect(("phases",), "at least one [[phases]] table", raw, example)
+    phases, cues, names = [], [], set()
+    for i, table in enumerate(raw):
+        path: Key = ("phases", i)
+        ck.table(table, path, _PHASE_KEYS, example, required=("name", "episodes"))
+        name = ck.string(table["name"], path + ("name",), 'name = "goal-A"')
+        if name in names:
+            raise ck.error(path + ("name",), f"phase name {name!r} used twice; each phase needs "
+                                             'its own name (e.g. name = "goal-B")')
+        names.add(name)
+        episodes = ck.integer(table["episodes"], path + ("episodes",), 1, "episodes = 50")
+        given = [k for k in ("goal", "goals", "cued_goals") if k in table]
+        if len(given) != 1:
+            raise ck.error(path, "expected exactly one of goal, goals or cued_goals, got "
+                                 f"{', '.join(given) or 'none'} (e.g. goal = \"A\")")
+        kind = given[0]
+        if kind == "goal":
+            if isinstance(table["goal"], list):
+                raise ck.expect(path + ("goal",), "one named place (a list belongs in goals or "
+                                                  "cued_goals)", table["goal"], 'goal = "A"')
+            goals = ck.places(table["goal"], path + ("goal",), layout, 'goal = "A"')
+        else:
+            example_list = f'{kind} = ["A", "B"]'
+            if not isinstance(table[kind], list):
+                raise ck.expect(path + (kind,), "a list of at least 2 places", table[kind],
+                                example_list)
+            goals = ck.places(table[kind], path + (kind,), layout, example_list, min_len=2)
+            if kind == "cued_goals" and len(set(goals)) != len(goals):
+                raise ck.expect(path + (kind,), "distinct places", table[kind], example_list)
+        switch = _switch(ck, table, path, kind)
+        starts = ck.places(table.get("start", "S"), path + ("start",), layout,
+                           'start = "S" or start = ["S", "D"]', allow_start=True)
+        clash = sorted(set(starts) & set(goals))
+        if clash:
+            raise ck.error(path + ("start",), f"expected starts that are never the goal, got "
+                                              f"{clash[0]!r}, also in {kind} (e.g. start = \"S\")")
+        ends = table.get("trial_ends", "at-goal")
+        if ends not in TRIAL_ENDS:
+            raise ck.expect(path + ("trial_ends",), 'one of "at-goal", "at-choice"', ends,
+                            'trial_ends = "at-choice"')
+        if kind == "cued_goals":
+            cues.extend(g for g in goals if g not in cues)
+        phases.append(Phase(name, episodes, goals, kind == "cued_goals", switch, starts, ends))
+    return tuple(phases), tuple(cues)
+
+
+def _switch(ck: _Checker, table: Mapping, path: Key, kind: str) -> Switch | None:
+    """The serial-reversal rule of a phase with ``goals``."""
+    example = "switch = { after_consecutive_correct = 5 }"
+    if kind != "goals":
+        if "switch" in table:
+            raise ck.error(path + ("switch",), f"a switch needs goals = [...], not {kind} "
+                                               f'(e.g. goals = ["A", "B"], {example})')
+        return None
+    if "switch" not in table:
+        raise ck.error(path, f"goals = [...] needs a switch rule (e.g. {example} or "
+                             "switch = { every = 20 })")
+    sw = table["switch"]
+    ck.table(sw, path + ("switch",), _SWITCH_KEYS, example)
+    if len(sw) != 1:
+        raise ck.error(path + ("switch",), "expected exactly one of after_consecutive_correct "
+                                           f"or every (e.g. {example})")
+    (rule, n), = sw.items()
+    return Switch(rule, ck.integer(n, path + ("switch", rule), 1, f"{rule} = 5"))
+
+
+def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping) -> tuple[Group, ...]:
+    """The ``[[groups]]`` array: names, algorithm and parameter overrides, lesions."""
+    example = '[[groups]] name = "lesion", lesion = { hippocampus = 1.0 }'
+    if not isinstance(raw, list) or not raw:
+        raise ck.expect(("groups",), "at least one [[groups]] table", raw, example)
+    groups, names = [], set()
+    for i, table in enumerate(raw):
+        path: Key = ("groups", i)
+        ck.table(table, path, _GROUP_KEYS, example, required=("name",))
+        name = ck.string(table["name"], path + ("name",), 'name = "sham"')
+        if name in names:
+            raise ck.error(path + ("name",), f"group name {name!r} used twice; each group needs "
+                                             'its own name (e.g. name = "lesion")')
+        names.add(name)
+        override = table.get("agent", {})
+        ck.table(override, path + ("agent",), _AGENT_KEYS, 'agent = { algorithm = "sarsa" }')
+        override = dict(override)
+        group_algorithm = _algorithm(ck, override.pop("algorithm", algorithm),
+                                     path + ("agent", "algorithm"))
+        _params(ck, override, path + ("agent",))
+        params = from_mapping(AgentParams, {**agent, **override}, source=ck.source)
+        lesion = Lesion.from_mapping(table.get("lesion"),
+                                     source=f"{ck.where(path + ('lesion',))}: "
+                                            f"{_dotted(path + ('lesion',))}")
+        groups.append(Group(name, group_algorithm, params, lesion))
+    return tuple(groups)
+
+
+def _record(ck: _Checker, table: Mapping, n_episodes: int) -> tuple[int, ...]:
+    """The ``[record]`` table: episode indices (negative counts from the end)."""
+    example = "episodes = [0, 49, 50, -1]"
+    episodes = table.get("episodes", [])
+    ok = isinstance(episodes, list) and all(
+        isinstance(k, int) and not isinstance(k, bool) and -n_episodes <= k < n_episodes
+        for k in episodes)
+    if not ok:
+        raise ck.expect(("record", "episodes"),
+                        f"a list of episode indices in -{n_episodes} … {n_episodes - 1}",
+                        episodes, example)
+    return tuple(sorted({k % n_episodes for k in episodes}))
