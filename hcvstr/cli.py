@@ -1,0 +1,188 @@
+"""The ``hcvstr`` command: run, validate and list protocols, describe and analyse results.
+
+::
+
+    hcvstr run PROTOCOL [-o OUT.nc] [--subjects N] [--episodes-scale F] [--seed N]
+                        [--jobs N] [--scheduler ADDRESS|local] [--force] [--quiet]
+    hcvstr validate PROTOCOL
+    hcvstr list
+    hcvstr info RESULT.nc
+    hcvstr analyze RESULT.nc -o REPORT_DIR [--quiet]
+
+``PROTOCOL`` is a path or the name of a shipped protocol (``hcvstr list``). Bad input of any kind
+prints one line on stderr naming the file or option, the key and what was expected, and exits
+with status 2 without writing anything.
+"""
+
+from __future__ import annotations
+
+# basic
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+# hcvstr
+from . import __version__
+from .params import ConfigError
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (status 2)."""
+
+    def error(self, message: str):
+        """Print ``prog: message (see prog --help)`` and exit with status 2."""
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _count(minimum: int):
+    """An argparse type: an integer >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+    return parse
+
+
+def _scale(text: str) -> float:
+    """An argparse type: a number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0 (e.g. 0.1), got {text!r}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="hcvstr", description="Rat maze experiments with the hippocampus–ventral "
+                                            "striatum model of Huang, Zhang & Ruan (2024).")
+    ap.add_argument("--version", action="version", version=f"hcvstr {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a protocol's cohort to a netCDF dataset")
+    run.add_argument("protocol", metavar="PROTOCOL", help="protocol file or shipped name")
+    run.add_argument("-o", "--output", metavar="OUT.nc", type=Path,
+                     help="dataset to write (default: results/<protocol>.nc)")
+    run.add_argument("--subjects", type=_count(1), metavar="N",
+                     help="subjects per group (overrides [cohort] subjects)")
+    run.add_argument("--episodes-scale", type=_scale, metavar="F",
+                     help="scale every phase's length by F, for short runs (e.g. 0.1)")
+    run.add_argument("--seed", type=_count(0), metavar="N",
+                     help="root seed (overrides [cohort] seed)")
+    run.add_argument("--jobs", type=_count(1), default=1, metavar="N",
+                     help="local processes (with --scheduler local: Dask workers)")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="Dask scheduler address, or 'local' for a LocalCluster")
+    run.add_argument("--force", action="store_true", help="overwrite an existing output")
+    run.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    val = sub.add_parser("validate", help="check a protocol file and summarise it")
+    val.add_argument("protocol", metavar="PROTOCOL")
+
+    sub.add_parser("list", help="the shipped protocols, one line each")
+
+    info = sub.add_parser("info", help="summarise a result dataset")
+    info.add_argument("result", metavar="RESULT.nc", type=Path)
+
+    ana = sub.add_parser("analyze", help="write the analysis report of a result dataset")
+    ana.add_argument("result", metavar="RESULT.nc", type=Path)
+    ana.add_argument("-o", "--output", metavar="REPORT_DIR", type=Path, required=True)
+    ana.add_argument("--quiet", action="store_true", help="no progress messages")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    args = _parser().parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except ConfigError as err:
+        print(err, file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .cohort import run_cohort
+    from .protocol import load_protocol, resolve_protocol
+
+    if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
+        raise ConfigError("--jobs: applies to local processes or --scheduler local, not to a "
+                          f"remote scheduler ({args.scheduler}); drop one of them")
+    protocol = load_protocol(args.protocol).shortened(
+        subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
+    out = args.output or Path("results") / f"{resolve_protocol(args.protocol).stem}.nc"
+    try:
+        run_cohort(protocol, out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
+                   progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"interrupted; finished subjects are kept in {out}.parts/ — rerun the same "
+              "command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"dataset written to {out}")
+    return EXIT_OK
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from .protocol import load_protocol
+
+    p = load_protocol(args.protocol)
+    phases = ", ".join(f"{ph.name} {ph.episodes}" for ph in p.phases)
+    groups = ", ".join(g.name for g in p.groups)
+    world = p.world()
+    print(f"{p.source}: ok — {p.name}: {_n(len(p.groups), 'group')} ({groups}) × {p.subjects} "
+          f"subjects, {p.n_episodes} episodes in {_n(len(p.phases), 'phase')} ({phases}); maze "
+          f"{world.width}×{world.height}, places {', '.join(world.place_names)}, "
+          f"{_n(int(world.choice_cells.sum()), 'choice-point cell')}, "
+          f"{_n(len(p.movers), 'moving obstacle')}; {_n(len(p.record), 'recorded episode')}")
+    return EXIT_OK
+
+
+def _n(count: int, noun: str) -> str:
+    """``"1 phase"``, ``"2 phases"``."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
+def _list(args: argparse.Namespace) -> int:
+    from .protocol import load_protocol, shipped_protocols
+
+    for name in shipped_protocols():
+        print(f"{name:34s} {load_protocol(name).description}")
+    return EXIT_OK
+
+
+def _info(args: argparse.Namespace) -> int:
+    from .dataset import describe_result
+
+    print(describe_result(args.result))
+    return EXIT_OK
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    if not args.result.is_file():
+        raise ConfigError(f"{args.result}: no such result file (e.g. results/tmaze_reversal.nc)")
+    try:
+        from analysis.report import write_report
+    except ImportError as err:
+        raise ConfigError(f"hcvstr analyze: the analysis layer is not available ({err})") from None
+
+    def say(*parts, **_) -> None:
+        if not args.quiet:
+            print(" ".join(str(p) for p in parts), file=sys.stderr)
+
+    write_report(args.result, args.output, progress=say)
+    print(f"report written to {args.output}")
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _run, "validate": _validate, "list": _list, "info": _info,
+             "analyze": _analyze}

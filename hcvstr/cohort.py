@@ -1,0 +1,177 @@
+"""Run a protocol's cohort — serially, on local processes, or on a Dask cluster — to one file.
+
+Each subject is an independent job (:func:`subject_job`): its generator derives from the root seed
+and its (group, subject) position, so the dataset is identical bit for bit however the jobs are
+spread. Finished subjects are kept in ``<OUT>.parts/`` as they arrive; rerunning the same
+command after an interruption runs only the missing ones. The final file is combined from the
+parts and written atomically; then the parts are removed.
+
+Examples
+--------
+>>> from pathlib import Path
+>>> from hcvstr.protocol import load_protocol
+>>> from hcvstr.cohort import run_cohort
+>>> p = load_protocol("tmaze_reversal").shortened(subjects=2, episodes_scale=0.1)
+>>> run_cohort(p, Path("results/tmaze_short.nc"), progress=False)   # doctest: +SKIP
+PosixPath('results/tmaze_short.nc')
+"""
+
+from __future__ import annotations
+
+# basic
+import logging
+import multiprocessing
+import sys
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from pathlib import Path
+
+# framework
+import xarray as xr
+from tqdm import tqdm
+
+# hcvstr
+from .dataset import PartStore, combine, run_key, subject_dataset, write_atomic
+from .params import ConfigError
+from .protocol import Protocol
+from .task import run_subject
+
+__all__ = ["subject_job", "check_output", "run_cohort"]
+
+
+def subject_job(protocol: Protocol, subject: int,
+                progress: Callable[[int], object] | None = None) -> xr.Dataset:
+    """Run one subject (by its index in the cohort) and return its one-subject dataset."""
+    group, index = protocol.subject(subject)
+    return subject_dataset(protocol, run_subject(protocol, group, index, progress=progress))
+
+
+def check_output(out: Path, *, force: bool) -> None:
+    """Refuse an output path that cannot be written, or that exists without ``force``.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the path and what to do.
+    """
+    if out.is_dir():
+        raise ConfigError(f"{out}: is a directory; expected a file name (e.g. -o results/run.nc)")
+    if out.exists() and not force:
+        raise ConfigError(f"{out}: exists; pass --force to overwrite it")
+    parent = next((p for p in out.absolute().parents if p.exists()), None)
+    if parent is None or not parent.is_dir():
+        raise ConfigError(f"{out}: cannot create its directory (a file is in the way)")
+
+
+def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str | None = None,
+               force: bool = False, progress: bool = True) -> Path:
+    """Run every subject of the protocol and write the dataset to ``out``.
+
+    Parameters
+    ----------
+    protocol : Protocol
+        The validated (possibly shortened) experiment.
+    out : Path
+        The netCDF file to write.
+    jobs : int, default=1
+        Local processes (1: run in this process); with ``scheduler="local"``, the number of
+        workers of the local Dask cluster.
+    scheduler : str, optional
+        ``"local"`` for a Dask ``LocalCluster`` on this machine, or the address of a running
+        Dask scheduler (e.g. ``"tcp://10.0.0.5:8786"``).
+    force : bool, default=False
+        Overwrite an existing ``out`` (and discard parts of a different run).
+    progress : bool, default=True
+        Show progress bars (subjects and episodes) on stderr.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ConfigError
+        For an output that exists without ``force``, parts of another run, or a scheduler that
+        cannot be reached or is not installed.
+    """
+    check_output(out, force=force)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    store = PartStore(out, run_key(protocol), discard_other=force)
+    done = store.done()
+    todo = [s for s in range(protocol.n_subjects) if s not in done]
+    n_ep = protocol.n_episodes
+    bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    with tqdm(total=protocol.n_subjects, initial=len(done), desc="subjects", unit="rat",
+              position=0, **bars) as subjects, \
+            tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep, desc="episodes",
+                 unit="ep", position=1, **bars) as episodes:
+        live = episodes.update if scheduler is None and jobs == 1 else None
+        for subject, ds in _execute(protocol, todo, jobs=jobs, scheduler=scheduler,
+                                    episodes=live):
+            store.write(subject, ds)
+            subjects.update(1)
+            if live is None:
+                episodes.update(n_ep)
+    write_atomic(combine(store.read_all(protocol.n_subjects), protocol), out)
+    store.remove()
+    return out
+
+
+def _execute(protocol: Protocol, todo: list[int], *, jobs: int, scheduler: str | None,
+             episodes: Callable[[int], object] | None) -> Iterator[tuple[int, xr.Dataset]]:
+    """Yield ``(subject, dataset)`` as subjects finish, wherever they run."""
+    if not todo:
+        return
+    if scheduler is not None:
+        yield from _on_dask(protocol, todo, scheduler, jobs)
+    elif jobs == 1:
+        for s in todo:
+            yield s, subject_job(protocol, s, episodes)
+    else:
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=spawn) as pool:
+            futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+            try:
+                for f in as_completed(futures):
+                    yield futures[f], f.result()
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+
+
+def _on_dask(protocol: Protocol, todo: list[int], scheduler: str,
+             jobs: int) -> Iterator[tuple[int, xr.Dataset]]:
+    """Submit the subjects to a Dask cluster (an address, or ``"local"``)."""
+    try:
+        from dask.distributed import Client, as_completed as dask_completed
+    except ImportError:
+        raise ConfigError("--scheduler: needs dask.distributed, which is not installed "
+                          "(pip install 'hcvstr[dask]')") from None
+    with _dask_client(Client, scheduler, jobs) as client:
+        futures = {client.submit(subject_job, protocol, s, pure=False): s for s in todo}
+        try:
+            for f in dask_completed(futures):
+                yield futures[f], f.result()
+        finally:
+            client.cancel(list(futures))
+
+
+@contextmanager
+def _dask_client(client_cls, scheduler: str, jobs: int):
+    """A client of an existing scheduler, or of a LocalCluster started (and stopped) here."""
+    if scheduler == "local":
+        from dask.distributed import LocalCluster
+        with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster, client_cls(cluster) as client:
+            yield client
+        return
+    try:
+        client = client_cls(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as err:
+        raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                          f"({type(err).__name__}); expected an address such as "
+                          "tcp://10.0.0.5:8786, or --scheduler local") from None
+    with client:
+        yield client

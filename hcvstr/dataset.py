@@ -1,0 +1,375 @@
+"""The run's xarray Dataset (``docs/datasets.md``), its netCDF files and the resume parts.
+
+Every variable is declared once in :data:`VARIABLES` (dims, dtype, CF ``long_name`` and
+``units``); :func:`subject_dataset` fills them for one subject, :func:`combine` stacks the subjects
+of a run into one dataset. A run keeps each finished subject as a one-subject dataset in
+``<OUT>.parts/`` (:class:`PartStore`), and the final file is always combined from those parts: a
+resumed, a parallel and a serial run therefore write the same bytes for the same data. Files are
+written atomically (a temporary file in the same directory, then :func:`os.replace`), so an
+interrupted run never leaves a truncated file under the final name.
+"""
+
+from __future__ import annotations
+
+# basic
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+# framework
+import numpy as np
+import xarray as xr
+
+# hcvstr
+from . import __version__
+from .params import ConfigError
+from .protocol import Protocol
+from .task import SubjectRun
+from .worlds import ACTIONS
+
+__all__ = ["Var", "VARIABLES", "subject_dataset", "combine", "write_atomic", "read", "run_key",
+           "PartStore", "describe_result"]
+
+
+@dataclass(frozen=True)
+class Var:
+    """One variable of the dataset: dims, dtype (int, float, bool or str), CF labels."""
+
+    dims: tuple[str, ...]
+    dtype: str
+    long_name: str
+    units: str
+
+
+_SE, _EV = ("subject", "episode"), ("event",)
+_TR, _SW = ("subject", "recorded", "step"), ("subject", "recorded", "step", "branch", "depth")
+
+#: Coordinates and variables of the dataset, in the order written (``docs/datasets.md``).
+VARIABLES: dict[str, Var] = {
+    # coordinates that vary by subject
+    "group": Var(("subject",), "str", "protocol group", ""),
+    "subject_in_group": Var(("subject",), "int", "subject index within its group", "1"),
+    "algorithm": Var(("subject",), "str", "agent preset of the subject's group", ""),
+    "goal": Var(_SE, "str", "rewarded place of the trial", ""),
+    # per subject × episode
+    "steps": Var(_SE, "int", "real steps taken", "steps"),
+    "path_length": Var(_SE, "float", "Euclidean path length (sqrt 2 per diagonal)", "cells"),
+    "reached_goal": Var(_SE, "bool", "trial ended in the rewarded place", "1"),
+    "total_reward": Var(_SE, "float", "undiscounted return of the trial", "reward"),
+    "collisions": Var(_SE, "int", "collisions with walls or obstacles", "1"),
+    "sweep_depth_mean": Var(_SE, "float", "mean forward-sweep depth over the trial's decisions",
+                            "steps"),
+    "certainty_mean": Var(_SE, "float", "mean decision certainty over the trial's decisions",
+                          "1"),
+    "deliberation_fraction": Var(_SE, "float", "fraction of decisions whose certainty after "
+                                               "depth 1 was below sweep_cert_thr", "1"),
+    "vte_count": Var(_SE, "int", "choice-point decisions of the trial that called for "
+                                 "deliberation (VTE events)", "1"),
+    "choice": Var(_SE, "str", "first named place entered", ""),
+    "correct": Var(_SE, "bool", "first named place entered was the rewarded one", "1"),
+    "context": Var(_SE, "int", "cue context of the trial (0 without cues)", "1"),
+    "start": Var(_SE, "str", "start place of the trial", ""),
+    # per choice-point event
+    "event_subject": Var(_EV, "int", "subject of the choice-point decision", "1"),
+    "event_episode": Var(_EV, "int", "episode of the choice-point decision", "1"),
+    "event_step": Var(_EV, "int", "step of the decision within its episode", "steps"),
+    "event_x": Var(_EV, "int", "column of the choice-point cell", "cells"),
+    "event_y": Var(_EV, "int", "row of the choice-point cell (origin top left)", "cells"),
+    "event_depth": Var(_EV, "int", "forward-sweep depth reached", "steps"),
+    "event_certainty_first": Var(_EV, "float", "decision certainty after depth 1", "1"),
+    "event_certainty": Var(_EV, "float", "decision certainty when the sweep stopped", "1"),
+    "event_vte": Var(_EV, "bool", "the decision called for deliberation (certainty after depth "
+                                  "1 below sweep_cert_thr)", "1"),
+    "event_action": Var(_EV, "int", "action taken", "1"),
+    # recorded episodes
+    "traj_x": Var(_TR, "float", "column of the cell before each step", "cells"),
+    "traj_y": Var(_TR, "float", "row of the cell before each step", "cells"),
+    "traj_action": Var(_TR, "int", "action of each step", "1"),
+    "traj_reward": Var(_TR, "float", "reward of each step", "reward"),
+    "traj_depth": Var(_TR, "int", "forward-sweep depth of each step's decision", "steps"),
+    "traj_certainty": Var(_TR, "float", "final decision certainty of each step", "1"),
+    "sweep_x": Var(_SW, "float", "column each sweep branch reached at each depth (decoded "
+                                 "theta sequence)", "cells"),
+    "sweep_y": Var(_SW, "float", "row each sweep branch reached at each depth (decoded theta "
+                                 "sequence)", "cells"),
+}
+_COORDS = ("group", "subject_in_group", "algorithm", "goal")
+_FILL = {"int": -1, "float": np.nan}
+_DTYPES = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": np.str_}
+_ACTION_FLAGS = {"flag_values": np.arange(8, dtype=np.int64), "flag_meanings": " ".join(ACTIONS)}
+
+
+def run_key(protocol: Protocol) -> str:
+    """A fingerprint of what a run computes: protocol text, cohort size, scale, seed, version.
+
+    Parts whose key differs belong to another run and are never mixed into this one.
+    """
+    what = [protocol.text, protocol.subjects, protocol.episodes_scale, protocol.seed,
+            __version__]
+    return hashlib.sha256(json.dumps(what).encode()).hexdigest()[:16]
+
+
+def _empty(var: Var, shape: tuple[int, ...]) -> np.ndarray:
+    """An array of the variable's dtype filled with its "absent" value (NaN, −1, "" or False)."""
+    if var.dtype in _FILL:
+        return np.full(shape, _FILL[var.dtype], dtype=_DTYPES[var.dtype])
+    return np.zeros(shape, dtype=_DTYPES[var.dtype])
+
+
+def subject_dataset(protocol: Protocol, run: SubjectRun) -> xr.Dataset:
+    """The one-subject dataset of a finished subject (the content of its part file).
+
+    Parameters
+    ----------
+    protocol : Protocol
+        The (possibly shortened) protocol the subject ran.
+    run : SubjectRun
+        What it produced (:func:`hcvstr.task.run_subject`).
+    """
+    group = protocol.groups[run.group]
+    subject = run.group * protocol.subjects + run.subject_in_group
+    ep, ev = run.episodes, run.events
+    n_episodes = protocol.n_episodes
+    cols: dict[str, np.ndarray] = {
+        "subject": np.array([subject], dtype=np.int64),
+        "group": np.array([group.name], dtype=str),
+        "subject_in_group": np.array([run.subject_in_group], dtype=np.int64),
+        "algorithm": np.array([group.algorithm], dtype=str),
+        "vte_count": np.bincount(ev["episode"][ev["vte"]], minlength=n_episodes)[None],
+        "correct": (ep["choice"] == ep["goal"])[None],
+        "event_subject": np.full(ev["episode"].shape, subject, dtype=np.int64),
+    }
+    for name in ("goal", "steps", "path_length", "reached_goal", "total_reward", "collisions",
+                 "sweep_depth_mean", "certainty_mean", "deliberation_fraction", "choice",
+                 "context", "start"):
+        cols[name] = np.asarray(ep[name])[None]
+    for name in ("episode", "step", "x", "y", "depth", "certainty_first", "certainty", "vte",
+                 "action"):
+        cols[f"event_{name}"] = ev[name]
+    if protocol.record:
+        cols.update(_traces(protocol, run))
+    return _build(protocol, cols, {"run_key": run_key(protocol)})
+
+
+def _traces(protocol: Protocol, run: SubjectRun) -> dict[str, np.ndarray]:
+    """Trajectory and sweep arrays of one subject's recorded episodes (padded to its longest)."""
+    world = protocol.world()
+    traces = [run.traces[k] for k in protocol.record]
+    n_steps = max(len(tr["action"]) for tr in traces)
+    shape = (1, len(traces), n_steps)
+    out = {name: _empty(VARIABLES[name], shape) for name in
+           ("traj_x", "traj_y", "traj_action", "traj_reward", "traj_depth", "traj_certainty")}
+    for name in ("sweep_x", "sweep_y"):
+        out[name] = _empty(VARIABLES[name], shape + (8, protocol.sweep_depth))
+    for r, tr in enumerate(traces):
+        n = len(tr["action"])
+        for name, key in (("x", "x"), ("y", "y"), ("action", "action"), ("reward", "reward"),
+                          ("depth", "depth"), ("certainty", "certainty")):
+            out[f"traj_{name}"][0, r, :n] = tr[key]
+        states = tr["branch_states"]
+        seen = states >= 0
+        cells = np.where(seen, states, 0) % world.n_cells
+        d = states.shape[2]
+        out["sweep_x"][0, r, :n, :, :d] = np.where(seen, world.cell_x[cells], np.nan)
+        out["sweep_y"][0, r, :n, :, :d] = np.where(seen, world.cell_y[cells], np.nan)
+    return out
+
+
+def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.Dataset:
+    """A dataset from its columns (subject-first and event arrays), labelled by VARIABLES."""
+    coords = {
+        "subject": ("subject", cols["subject"], {"long_name": "subject index", "units": "1"}),
+        "episode": ("episode", np.arange(protocol.n_episodes, dtype=np.int64),
+                    {"long_name": "trial index across phases", "units": "1"}),
+        "phase": ("episode", np.array([p.name for p in protocol.phases
+                                       for _ in range(p.episodes)], dtype=str),
+                  {"long_name": "phase of the trial", "units": ""}),
+    }
+    if protocol.record:
+        coords["recorded"] = ("recorded", np.array(protocol.record, dtype=np.int64),
+                              {"long_name": "episode index of the recorded episode",
+                               "units": "1"})
+        coords["branch"] = ("branch", np.arange(8, dtype=np.int64),
+                            {"long_name": "first action of the sweep branch", "units": "1",
+                             **_ACTION_FLAGS})
+        coords["depth"] = ("depth", np.arange(1, protocol.sweep_depth + 1, dtype=np.int64),
+                           {"long_name": "sweep depth", "units": "steps"})
+    data = {}
+    for name, var in VARIABLES.items():
+        if name not in cols:
+            continue
+        labels = {"long_name": var.long_name, "units": var.units}
+        if name in ("event_action", "traj_action"):
+            labels.update(_ACTION_FLAGS)
+        entry = (var.dims, np.asarray(cols[name], dtype=_DTYPES[var.dtype]), labels)
+        (coords if name in _COORDS else data)[name] = entry
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
+    """Stack one-subject datasets (in subject order) into the run's dataset, with its attrs.
+
+    Recorded trajectories are padded to the longest recorded episode of the cohort.
+    """
+    cols: dict[str, np.ndarray] = {"subject": np.concatenate([p["subject"].values
+                                                              for p in parts])}
+    n_steps = max((p.sizes.get("step", 0) for p in parts), default=0)
+    for name, var in VARIABLES.items():
+        if name not in parts[0].variables:
+            continue
+        arrays = []
+        for p in parts:
+            a = p[name].values
+            if "step" in var.dims and a.shape[2] < n_steps:
+                padded = _empty(var, a.shape[:2] + (n_steps,) + a.shape[3:])
+                padded[:, :, :a.shape[2]] = a
+                a = padded
+            arrays.append(a)
+        cols[name] = np.concatenate(arrays)
+    p = protocol.agent
+    attrs = {
+        "title": protocol.description,
+        "protocol": protocol.text,
+        "protocol_name": protocol.name,
+        "protocol_file": Path(protocol.source).name,
+        "hcvstr_version": __version__,
+        "root_seed": protocol.seed,
+        "subjects_per_group": protocol.subjects,
+        "episodes_scale": protocol.episodes_scale,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "Conventions": "CF-1.8",
+        "max_depth": p.max_depth,
+        "sweep_cert_thr": p.sweep_cert_thr,
+        "max_steps": protocol.rewards.max_steps,
+    }
+    return _build(protocol, cols, attrs)
+
+
+def _encoding(ds: xr.Dataset) -> dict:
+    """Compress every numeric variable (strings are stored as netCDF variable-length strings)."""
+    return {name: {"zlib": True, "complevel": 4} for name, v in ds.variables.items()
+            if v.dtype.kind in "biuf"}
+
+
+def write_atomic(ds: xr.Dataset, path: Path) -> None:
+    """Write ``ds`` to ``path`` as netCDF4 through a temporary file in the same directory."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=_encoding(ds))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read(path: Path) -> xr.Dataset:
+    """Load a dataset fully into memory and close its file."""
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        return ds.load()
+
+
+class PartStore:
+    """The finished subjects of one run, one netCDF file each, in ``<OUT>.parts/``.
+
+    Parameters
+    ----------
+    out : Path
+        The run's final output file.
+    key : str
+        The run's :func:`run_key`; parts of another run are refused.
+    discard_other : bool, default=False
+        Delete parts of another run instead of refusing (``--force``).
+
+    Raises
+    ------
+    ConfigError
+        When the directory holds parts of another run and ``discard_other`` is false.
+    """
+
+    def __init__(self, out: Path, key: str, *, discard_other: bool = False):
+        self.dir = out.with_name(out.name + ".parts")
+        self.key = key
+        stamp = self.dir / "RUN"
+        if self.dir.exists() and (not stamp.exists() or stamp.read_text().strip() != key):
+            if not discard_other:
+                msg = (f"{self.dir}: holds subjects of a different run (the protocol or the "
+                       "options changed); delete it, or pass --force to discard it")
+                raise ConfigError(msg)
+            shutil.rmtree(self.dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(key + "\n")
+        for tmp in self.dir.glob(".*.tmp"):         # left by a run killed while writing
+            tmp.unlink()
+
+    def _path(self, subject: int) -> Path:
+        return self.dir / f"subject-{subject:05d}.nc"
+
+    def done(self) -> set[int]:
+        """Subjects whose part is complete and belongs to this run."""
+        out = set()
+        for path in self.dir.glob("subject-*.nc"):
+            try:
+                with xr.open_dataset(path, engine="netcdf4") as ds:
+                    ok = ds.attrs.get("run_key") == self.key
+            except (OSError, ValueError):
+                ok = False
+            if ok:
+                out.add(int(path.stem.split("-")[1]))
+            else:
+                path.unlink()
+        return out
+
+    def write(self, subject: int, ds: xr.Dataset) -> None:
+        """Keep a finished subject."""
+        write_atomic(ds, self._path(subject))
+
+    def read_all(self, n_subjects: int) -> list[xr.Dataset]:
+        """Every subject's part, in subject order."""
+        return [read(self._path(s)) for s in range(n_subjects)]
+
+    def remove(self) -> None:
+        """Delete the parts (after the final file was written)."""
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def describe_result(path: Path) -> str:
+    """A few lines summarising a result file: provenance, sizes, and each group's outcome.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, not netCDF, or not written by ``hcvstr run``.
+    """
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such result file (e.g. results/tmaze_reversal.nc)")
+    try:
+        ds = read(path)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{path}: cannot be read as netCDF ({err})") from None
+    if "protocol_name" not in ds.attrs or "steps" not in ds:
+        raise ConfigError(f"{path}: not an hcvstr dataset (no protocol_name attribute or steps "
+                          "variable); expected a file written by hcvstr run")
+    a = ds.attrs
+    phases = ", ".join(f"{name} {int((ds.phase == name).sum())}"
+                       for name in dict.fromkeys(ds.phase.values.tolist()))
+    lines = [f"{path}: {a['protocol_name']} ({a.get('protocol_file', '?')}), hcvstr "
+             f"{a.get('hcvstr_version', '?')}, seed {a.get('root_seed', '?')}, created "
+             f"{a.get('created', '?')}",
+             f"  {ds.sizes['subject']} subjects, {ds.sizes['episode']} episodes ({phases}), "
+             f"{ds.sizes['event']} choice-point events, {ds.sizes.get('recorded', 0)} recorded "
+             "episodes"]
+    last = ds.episode >= ds.sizes["episode"] * 0.9
+    for name in dict.fromkeys(ds.group.values.tolist()):
+        g = ds.where(ds.group == name, drop=True)
+        lines.append(f"  {name:<16} {g.algorithm.values[0]:<18} n={g.sizes['subject']:<3} "
+                     f"reached {float(g.reached_goal.mean()):.0%}  correct "
+                     f"{float(g.correct.mean()):.0%}  steps (last 10%) "
+                     f"{float(g.steps.where(last).mean()):.1f}  VTE/trial "
+                     f"{float(g.vte_count.mean()):.2f}")
+    return "\n".join(lines)
