@@ -1,0 +1,480 @@
+"""The report of one run: figures, statistics tables, the findings scorecard and ``report.md``.
+
+``hcvstr analyze RESULT.nc -o REPORT_DIR`` calls :func:`write_report`. The report directory gets::
+
+    report.md              one page linking everything below
+    scorecard.csv          the published findings tested on this run (analysis/findings.toml)
+    figures/*.png, *.pdf   learning curves, sweeps and certainty, VTE by group, maze, theta sweep
+    tables/*.csv           the statistics (tidy: estimate, CI, statistic, df, p, effect size,
+                           formula) and the trial table (trials.csv.gz)
+
+Each step prints one progress line. A step whose data the run lacks (no trajectories recorded,
+one group only, no goal switch) is skipped with a message naming what to add to the protocol;
+the message goes into ``report.md`` and the rest of the report is still written.
+"""
+
+from __future__ import annotations
+
+# basic
+import re
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# framework
+import numpy as np
+import pandas as pd
+import xarray as xr
+from matplotlib.figure import Figure
+
+from . import figures, stats
+from .data import (HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of,
+                   world_of)
+from .findings import scorecard
+from .measures import phase_spans, trial_table
+
+__all__ = ["write_report"]
+
+
+@dataclass
+class _Report:
+    """What the steps produced, for ``report.md``."""
+
+    out: Path
+    figures: list[tuple[str, str, str]] = field(default_factory=list)  # title, png, caption
+    tables: list[tuple[str, str, str]] = field(default_factory=list)   # title, csv, summary
+    skipped: list[tuple[str, str]] = field(default_factory=list)       # step, message
+    errors: list[tuple[str, str]] = field(default_factory=list)        # step, message
+    card: pd.DataFrame | None = None
+
+    def figure(self, fig, name: str, title: str, caption: str) -> str:
+        figures.save_figure(fig, self.out / "figures", name)
+        self.figures.append((title, f"figures/{name}.png", caption))
+        return f"figures/{name}.png"
+
+    def table(self, df: pd.DataFrame, name: str, title: str, summary: str = "") -> str:
+        path = self.out / "tables" / f"{name}.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        df.to_csv(path, index=False)
+        self.tables.append((title, f"tables/{name}.csv", summary))
+        return f"tables/{name}.csv"
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    if isinstance(v, (int, np.integer)):
+        return str(v)
+    return f"{v:.{digits}g}"
+
+
+def _p(v: float) -> str:
+    """``"p < 0.001"`` or ``"p = 0.012"``."""
+    if not np.isfinite(v):
+        return "p –"
+    return "p < 0.001" if v < 0.001 else f"p = {v:.3f}"
+
+
+def _cell(text: object) -> str:
+    """Text safe inside a Markdown table cell."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _pretty(term: str) -> str:
+    """``C(group, Treatment('sham'))[T.lesion]`` → ``group[lesion vs sham]``."""
+    return re.sub(r"C\((\w+), Treatment\('([^']*)'\)\)\[T\.([^\]]*)\]", r"\1[\3 vs \2]",
+                  term).replace(":", " × ")
+
+
+def _groups(trials: pd.DataFrame) -> list[str]:
+    return list(dict.fromkeys(trials["group"]))
+
+
+def _treat(col: str, ref: str) -> str:
+    return f"C({col}, Treatment({ref!r}))"
+
+
+def _at_choice(ds: xr.Dataset) -> bool:
+    phases = protocol_of(ds).get("phases", [])
+    ends = [p.get("trial_ends", "at-goal") for p in phases if isinstance(p, dict)]
+    return bool(ends) and all(e == "at-choice" for e in ends)
+
+
+# ----------------------------------------------------------------------------------------------
+# The steps
+# ----------------------------------------------------------------------------------------------
+
+def _step_trials(ds, t, r: _Report) -> str:
+    path = r.out / "tables" / "trials.csv.gz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t.to_csv(path, index=False)
+    r.tables.append(("Trial table (one row per trial: variables, VTE measures, labels)",
+                     "tables/trials.csv.gz", f"{len(t)} trials"))
+    return "tables/trials.csv.gz"
+
+
+def _step_summary(ds, t, r: _Report) -> str:
+    cols = {"path_length": "mean", "correct": "mean", "vte": "mean",
+            "deliberation_depth": "mean", "certainty_mean": "mean", "reached_goal": "mean"}
+    rats = t.groupby(["group", "subject"], sort=False).agg(
+        {c: "mean" for c in cols if c in t}).reset_index()
+    rows = []
+    for g, v in rats.groupby("group", sort=False):
+        row = {"group": g, "algorithm": t.loc[t["group"] == g, "algorithm"].iloc[0],
+               "n_rats": len(v)}
+        for c in cols:
+            if c in v:
+                row[f"{c}_mean"] = v[c].mean()
+                row[f"{c}_sd"] = v[c].std(ddof=1)
+        rows.append(row)
+    return r.table(pd.DataFrame(rows), "summary", "Per-group summary (mean and SD over rats of "
+                   "each rat's mean over all trials)")
+
+
+def _window(t: pd.DataFrame) -> int:
+    return max(1, t["episode"].nunique() // 100)
+
+
+def _step_learning(ds, t, r: _Report) -> str:
+    w = _window(t)
+    fig, _ = figures.learning_curves(t, measure="path_length", window=w)
+    smooth = f", moving average over {w} episodes" if w > 1 else ""
+    return r.figure(fig, "learning_curves", "Learning curves",
+                    f"Path length per episode, mean over rats with 95 % CI band{smooth}; "
+                    "phases shaded, goal switches dashed.")
+
+
+def _step_accuracy(ds, t, r: _Report) -> str:
+    if t["correct"].nunique() < 2:
+        raise MissingData("every trial has the same `correct` value, so there is no accuracy "
+                          "curve to draw")
+    w = max(_window(t), 5)
+    fig, _ = figures.learning_curves(t, measure="correct", window=w)
+    return r.figure(fig, "accuracy_curves", "Accuracy",
+                    f"Proportion correct (first place entered = goal), moving average over {w} "
+                    "trials within each rat, mean over rats with 95 % CI band.")
+
+
+def _step_sweeps(ds, t, r: _Report) -> str:
+    fig, _ = figures.sweep_certainty(t, window=_window(t))
+    return r.figure(fig, "sweep_certainty", "Sweep depth and certainty",
+                    "Mean forward-sweep depth and decision certainty per episode (95 % CI over "
+                    "rats); goal switches dashed.")
+
+
+def _step_vte(ds, t, r: _Report) -> str:
+    if set(t["trial_type"]) != {"pre", "post"}:
+        only = ", ".join(sorted(set(t["trial_type"])))
+        raise MissingData(f"all trials are '{only}' trials, so there is no pre- vs "
+                          f"post-discovery contrast: {HINT_SWITCH}")
+    fig, _ = figures.vte_by_group(t, measure="vte", trial_type="trial_type")
+    return r.figure(fig, "vte_by_group", "VTE before and after discovery",
+                    "VTE decisions per trial (choice-point decisions whose certainty after depth "
+                    "1 was below threshold), pre- vs post-discovery within each reward block; "
+                    "bars: mean over rats (95 % CI), points: rats.")
+
+
+def _need_switch(t: pd.DataFrame) -> None:
+    if not (t["around_switch"] == "after").any():
+        raise MissingData(f"the goal never changes, so nothing is before or after a switch: "
+                          f"{HINT_SWITCH}")
+
+
+def _step_vte_switch(ds, t, r: _Report) -> str:
+    _need_switch(t)
+    fig, _ = figures.vte_by_group(t, measure="vte", trial_type="around_switch")
+    return r.figure(fig, "vte_around_switch", "VTE around goal switches",
+                    "VTE decisions per trial in the 10 trials before and after each goal switch; "
+                    "bars: mean over rats (95 % CI), points: rats.")
+
+
+def _step_behavioural(ds, t, r: _Report) -> str:
+    with figures.print_style():
+        fig = Figure(figsize=figures.DOUBLE, layout="constrained")
+        axes = fig.subplots(1, 2)
+    figures.zidphi_distribution(t, ax=axes[0])
+    rec = t.dropna(subset=["zidphi"])
+    if set(rec["trial_type"]) >= {"pre", "post"}:
+        figures.vte_by_group(rec, measure="zidphi", trial_type="trial_type", ax=axes[1])
+    else:
+        figures.vte_by_group(rec, measure="zidphi", trial_type="phase", ax=axes[1])
+    return r.figure(fig, "behavioural_vte", "Behavioural VTE (zIdPhi)",
+                    "IdPhi = summed |Δheading| in the choice-point zone, z-scored within each "
+                    "rat over its recorded trials; left: distribution with the 0.25 VTE "
+                    "threshold, right: by group and trial type.")
+
+
+def _step_maze(ds, t, r: _Report) -> str:
+    fig, _ = figures.maze_paths(ds)
+    ep = int(ds["recorded"].values[-1])
+    return r.figure(fig, "maze_paths", "Paths in the maze",
+                    f"Each group's median rat (by path length) in the last recorded episode "
+                    f"({ep}); moving obstacles' tracks in grey.")
+
+
+def _step_theta(ds, t, r: _Report) -> str:
+    fig, _ = figures.theta_sweep(ds)
+    return r.figure(fig, "theta_sweep", "A theta sweep at the choice point",
+                    "The cells each sweep branch reached at depths 1…D (decoded theta "
+                    "sequence) and their distance ahead of the rat.")
+
+
+def _step_final_path(ds, t, r: _Report) -> str:
+    by = "group"
+    table = stats.final_path_length(t, by=by)
+    d = table[table["analysis"] == "describe"]
+    summary = "; ".join(f"{row.term.split('[')[1][:-1]} {row.estimate:.3g} ± {row.sd:.3g} "
+                        f"[{row.ci_low:.3g}, {row.ci_high:.3g}]" for row in d.itertuples())
+    return r.table(table, "final_path_length", "Final path length (last 10 % of episodes; "
+                   "mean ± SD [95 % CI] over rats; Welch tests vs the first group, Holm)",
+                   summary)
+
+
+def _step_criterion(ds, t, r: _Report) -> str:
+    measure = "correct" if _at_choice(ds) else "path_length"
+    try:
+        world = world_of(ds)
+    except MissingData:
+        world = None
+    crit = stats.episodes_to_criterion(t, measure=measure, window=5 if measure == "correct"
+                                       else 10, world=world)
+    r.table(crit, "episodes_to_criterion",
+            f"Episodes to criterion per rat and reward block ({measure}: "
+            + ("≥ 80 % correct over 5 trials" if measure == "correct"
+               else "mean over 10 episodes ≤ 1.2 × shortest path") + "; censored = never met)")
+    first = crit[crit["block"] == 0].rename(columns={"episodes_to_criterion": "value"})
+    try:
+        table = stats.compare_groups(first, "value", by="group")
+    except MissingData:  # one group: describe it
+        table = stats.describe(first, "value", by="group")
+    table["term"] = table["term"].str.replace("value", "episodes to criterion (block 0)")
+    n_cens = int(first["censored"].sum())
+    table["note"] = f"{n_cens} of {len(first)} rats censored at their block length"
+    return r.table(table, "episodes_to_criterion_tests",
+                   "Episodes to criterion in the first block by group (mean ± SD [95 % CI]; "
+                   "Welch vs the first group, Holm)",
+                   "; ".join(f"{row.term.split('[')[-1][:-1]} {row.estimate:.3g} ± {row.sd:.3g}"
+                             for row in table[table["analysis"] == "describe"].itertuples())
+                   + f"; {n_cens} censored")
+
+
+def _step_vte_model(ds, t, r: _Report) -> str:
+    groups = _groups(t)
+    tt = _treat("trial_type", "post")
+    if set(t["trial_type"]) != {"pre", "post"}:
+        raise MissingData(f"no pre- and post-discovery trials to compare: {HINT_SWITCH}")
+    formula = (f"vte ~ {_treat('group', groups[0])} * {tt}" if len(groups) > 1
+               else f"vte ~ {tt}")
+    table = stats.holm(stats.mixed_model(t, formula).query("term != 'Intercept'"))
+    inter = table.iloc[-1]
+    return r.table(table, "vte_mixed_model", "VTE per trial: linear mixed model, random "
+                   "intercept per rat (Holm across terms)",
+                   _model_summary(inter))
+
+
+def _model_summary(row) -> str:
+    return (f"{_pretty(row.term)}: {row.estimate:.3g} [{row.ci_low:.3g}, {row.ci_high:.3g}], "
+            f"{row.statistic_name}({row.df:.0f}) = {row.statistic:.2f}, {_p(row.p)}")
+
+
+def _step_vte_anova(ds, t, r: _Report) -> str:
+    if set(t["trial_type"]) != {"pre", "post"}:
+        raise MissingData(f"no pre- and post-discovery trials to compare: {HINT_SWITCH}")
+    parts, unbalanced = [], []
+    for g in _groups(t):
+        try:
+            a = stats.anova_rm(t[t["group"] == g], "vte", ["trial_type"])
+        except MissingData:
+            unbalanced.append(g)
+            continue
+        a["term"] = f"{g}: " + a["term"]
+        parts.append(a)
+    if not parts:
+        raise MissingData("no group has every rat with both pre- and post-discovery trials "
+                          "(repeated-measures ANOVA needs a balanced design)")
+    table = pd.concat(parts, ignore_index=True)
+    summary = "; ".join(f"{row.term}: F({row.df:.0f}, {row.df_denom:.0f}) = {row.statistic:.2f}, "
+                        f"{_p(row.p)}" for row in table.itertuples())
+    if unbalanced:
+        summary += (f"; not run for {', '.join(unbalanced)} (some rats lack pre- or "
+                    "post-discovery trials; see the mixed model)")
+    return r.table(table, "vte_anova_rm", "VTE pre vs post discovery: repeated-measures ANOVA "
+                   "within each group (rat means)", summary)
+
+
+def _step_accuracy_model(ds, t, r: _Report) -> str:
+    groups = _groups(t)
+    if len(groups) < 2:
+        raise MissingData(f"only one group ({groups[0]}), so no accuracy comparison: "
+                          f"{HINT_GROUPS}")
+    if t["correct"].nunique() < 2:
+        raise MissingData("every trial has the same `correct` value; nothing to model")
+    table = stats.holm(stats.logistic_gee(t, f"correct ~ {_treat('group', groups[0])}")
+                       .query("term != 'Intercept'"))
+    return r.table(table, "accuracy_gee", "Accuracy: logistic GEE by group (odds ratios vs "
+                   f"{groups[0]}, Holm across groups)",
+                   "; ".join(f"{_pretty(row.term)}: OR {row.effect_size:.3g}, {_p(row.p)}"
+                             for row in table.itertuples()))
+
+
+def _step_switch_model(ds, t, r: _Report) -> str:
+    _need_switch(t)
+    d = t[t["around_switch"] != ""]
+    groups = _groups(d)
+    sw = _treat("around_switch", "before")
+    formula = f"vte ~ {_treat('group', groups[0])} * {sw}" if len(groups) > 1 else f"vte ~ {sw}"
+    table = stats.holm(stats.mixed_model(d, formula).query("term != 'Intercept'"))
+    return r.table(table, "vte_switch_mixed_model", "VTE after vs before goal switches "
+                   "(10 trials each side): linear mixed model, random intercept per rat",
+                   _model_summary(table.iloc[-1]))
+
+
+def _step_findings(ds, t, r: _Report) -> str:
+    card = scorecard(ds, trials=t)
+    r.card = card
+    card.to_csv(r.out / "scorecard.csv", index=False)
+    if card.empty:
+        raise MissingData(f"no published finding is registered for protocol "
+                          f"'{ds.attrs.get('protocol_name', '?')}' (analysis/findings.toml "
+                          "names the shipped protocols); scorecard.csv is empty")
+    return "scorecard.csv"
+
+
+_STEPS: list[tuple[str, Callable]] = [
+    ("table: trials", _step_trials),
+    ("table: per-group summary", _step_summary),
+    ("figure: learning curves", _step_learning),
+    ("figure: accuracy", _step_accuracy),
+    ("figure: sweep depth and certainty", _step_sweeps),
+    ("figure: VTE by group and trial type", _step_vte),
+    ("figure: VTE around goal switches", _step_vte_switch),
+    ("figure: behavioural VTE (zIdPhi)", _step_behavioural),
+    ("figure: paths in the maze", _step_maze),
+    ("figure: theta sweep", _step_theta),
+    ("statistics: final path length", _step_final_path),
+    ("statistics: episodes to criterion", _step_criterion),
+    ("statistics: VTE mixed model", _step_vte_model),
+    ("statistics: VTE repeated-measures ANOVA", _step_vte_anova),
+    ("statistics: accuracy logistic GEE", _step_accuracy_model),
+    ("statistics: VTE around switches", _step_switch_model),
+    ("findings scorecard", _step_findings),
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# report.md
+# ----------------------------------------------------------------------------------------------
+
+def _header(ds: xr.Dataset, t: pd.DataFrame, source: Path) -> list[str]:
+    proto = protocol_of(ds).get("protocol", {})
+    name = ds.attrs.get("protocol_name", proto.get("name", "?"))
+    counts = t.groupby("group", sort=False)["subject"].nunique()
+    algos = t.groupby("group", sort=False)["algorithm"].first() if "algorithm" in t else None
+    groups = ", ".join(f"{g} ({algos[g]}) × {n}" if algos is not None and algos[g] != g
+                       else f"{g} × {n}" for g, n in counts.items())
+    phases = ", ".join(f"{p} ({a}–{b})" for p, a, b in phase_spans(ds))
+    lines = [f"# Report: {name}", ""]
+    if proto.get("description"):
+        lines += [str(proto["description"]).strip(), ""]
+    lines += [f"Dataset `{source.name}` · hcvstr {ds.attrs.get('hcvstr_version', '?')} · seed "
+              f"{ds.attrs.get('root_seed', '?')} · created {ds.attrs.get('created', '?')}  ",
+              f"Groups: {groups} · {ds.sizes['episode']} episodes · phases: {phases}", ""]
+    return lines
+
+
+def _findings_md(card: pd.DataFrame | None) -> list[str]:
+    lines = ["## Published findings", ""]
+    if card is None or card.empty:
+        return lines + ["No finding in `analysis/findings.toml` names this protocol.", ""]
+    n_yes = int((card["reproduced"] == "yes").sum())
+    n_tested = int((card["reproduced"] != "not tested").sum())
+    lines += [f"{n_yes} of {n_tested} tested findings reproduced "
+              f"({len(card) - n_tested} not tested). Rule, fixed in advance: the estimate has "
+              "the expected sign and p (Holm within a family) < 0.05; for \"no difference\" "
+              "findings the TOST equivalence p < 0.05. Full table: [scorecard.csv](scorecard.csv).",
+              "", "| finding | contrast | expected | observed [CI] | p | reproduced |",
+              "|---|---|---|---|---|---|"]
+    for row in card.itertuples():
+        obs = (f"{_fmt(row.estimate)} [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+               if row.reproduced != "not tested" else row.note)
+        p = _p(float(row.p_adjusted))[2:] if row.reproduced != "not tested" else "–"
+        cells = (row.id, row.contrast, row.expected, obs, p, f"**{row.reproduced}**")
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return lines + [""]
+
+
+def _markdown(ds: xr.Dataset, t: pd.DataFrame, r: _Report, source: Path) -> str:
+    lines = _header(ds, t, source) + _findings_md(r.card)
+    lines += ["## Figures", ""]
+    for title, png, caption in r.figures:
+        pdf = png[:-4] + ".pdf"
+        lines += [f"**{title}.** {caption} ([PDF]({pdf}))", "", f"![{title}]({png})", ""]
+    lines += ["## Statistics", ""]
+    for title, csv, summary in r.tables:
+        lines.append(f"- [{title}]({csv})" + (f": {summary}" if summary else ""))
+    lines.append("")
+    if r.skipped or r.errors:
+        lines += ["## Not in this report", ""]
+        lines += [f"- **{step}** — {msg}" for step, msg in r.skipped]
+        lines += [f"- **{step}** — failed: {msg}" for step, msg in r.errors]
+        lines.append("")
+    lines += ["Measures, statistics and formulas: `docs/analysis.md`.", ""]
+    return "\n".join(lines)
+
+
+def write_report(dataset_path: str | Path, out_dir: str | Path, *,
+                 progress: Callable[[str], object] = print) -> Path:
+    """Write the figures, statistics, findings scorecard and ``report.md`` of one run.
+
+    Parameters
+    ----------
+    dataset_path : str or Path
+        The netCDF dataset written by ``hcvstr run``.
+    out_dir : str or Path
+        The report directory (created; files in it are overwritten).
+    progress : callable, default=print
+        Called with one line per step.
+
+    Returns
+    -------
+    Path
+        The path of ``report.md``.
+
+    Raises
+    ------
+    ConfigError
+        When ``dataset_path`` is missing, not netCDF, or not an hcvstr dataset.
+
+    Examples
+    --------
+    >>> write_report("result.nc", "report")  # doctest: +SKIP
+    PosixPath('report/report.md')
+    """
+    source = Path(dataset_path)
+    ds = open_result(source)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    progress(f"analyze {source} -> {out}/")
+    t = trial_table(ds)
+    r = _Report(out)
+    n = len(_STEPS)
+    for i, (name, step) in enumerate(_STEPS, 1):
+        try:
+            made = step(ds, t, r)
+            progress(f"[{i:2d}/{n}] {name}: {made}")
+        except MissingData as err:
+            r.skipped.append((name, str(err)))
+            progress(f"[{i:2d}/{n}] {name}: skipped — {err}")
+        except Exception as err:  # one broken step must not lose the rest of the report
+            r.errors.append((name, f"{type(err).__name__}: {err}"))
+            progress(f"[{i:2d}/{n}] {name}: FAILED — {type(err).__name__}: {err}")
+            with (out / "errors.log").open("a", encoding="utf-8") as log:
+                log.write(f"--- {name}\n{traceback.format_exc()}\n")
+    path = out / "report.md"
+    path.write_text(_markdown(ds, t, r, source), encoding="utf-8")
+    progress(f"wrote {path} ({len(r.figures)} figures, {len(r.tables)} tables, "
+             f"{len(r.skipped)} skipped) in {time.perf_counter() - started:.1f} s")
+    return path
