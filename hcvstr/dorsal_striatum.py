@@ -72,7 +72,7 @@ def initial_values(choosable: np.ndarray) -> np.ndarray:
     return np.where(choosable, 0.0, -np.inf)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def max_q(Q, s):
     """max_a Q[s, a] (never-choosable actions hold −∞, so they never win)."""
     m = Q[s, 0]
@@ -82,7 +82,7 @@ def max_q(Q, s):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def td_update(Q, s, a, target, alpha):
     """Q[s, a] += α·(target − Q[s, a]); returns the TD error."""
     delta = target - Q[s, a]
@@ -90,7 +90,7 @@ def td_update(Q, s, a, target, alpha):
     return delta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def greedy_ties(values, valid):
     """First index of the largest valid entry, how many valid entries tie for it, and its value.
 
@@ -114,7 +114,7 @@ def greedy_ties(values, valid):
     return arg, n, best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pick_tied(values, valid, best, j):
     """The j-th (0-based) valid index whose value equals ``best``."""
     for i in range(values.shape[0]):
@@ -125,7 +125,7 @@ def pick_tied(values, valid, best, j):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def row_greedy_ties(V, s, exclude):
     """:func:`greedy_ties` over row s of V, skipping one action (-1: none) and −∞ entries."""
     best = -np.inf
@@ -144,7 +144,7 @@ def row_greedy_ties(V, s, exclude):
     return arg, n, best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def row_pick_tied(V, s, exclude, best, j):
     """The j-th action of row s (skipping ``exclude``) whose value equals ``best``."""
     for a in range(V.shape[1]):
@@ -155,7 +155,7 @@ def row_pick_tied(V, s, exclude, best, j):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def argmax_random(values, valid, rng):
     """Index of the largest valid entry, ties broken uniformly at random; -1 if none is valid."""
     arg, n, best = greedy_ties(values, valid)
@@ -164,7 +164,7 @@ def argmax_random(values, valid, rng):
     return arg
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def epsilon_greedy(values, valid, epsilon, rng):
     """With probability ε a uniformly random valid index, otherwise :func:`argmax_random`."""
     if epsilon > 0.0 and rng.random() < epsilon:

@@ -32,7 +32,7 @@ from numba import njit
 
 # hcvstr
 from .dorsal_striatum import initial_values, max_q, row_greedy_ties, row_pick_tied
-from .ventral_striatum import certainty, sweep_should_stop
+from .ventral_striatum import certainty, certainty_bound, sweep_should_stop
 from .worlds import REVERSE, GridWorld
 
 __all__ = [
@@ -52,7 +52,7 @@ SUCCESSOR_MOST_PROBABLE, SUCCESSOR_SAMPLE = 0, 1
 # Compiled model functions
 # ----------------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def model_update(s, a, k, r, done, counts, total, best_slot, multi, reward, done_m, r_hat,
                  exp_pair, n_exp):
     """Count one experienced transition (s, a) → slot k with reward r.
@@ -84,7 +84,7 @@ def model_update(s, a, k, r, done, counts, total, best_slot, multi, reward, done
         r_hat[s, a] = acc / total[s, a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sample_slot(s, a, counts, total, best_slot, u):
     """Outcome slot k of (s, a) drawn with probability N(s,a,k)/N(s,a) using the uniform u.
 
@@ -110,7 +110,7 @@ def sample_slot(s, a, counts, total, best_slot, u):
     return last
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
     """Σ_k P(k|s,a)·max_a' Q(s'_k, a'), terminal outcomes counting 0 (the model-based backup)."""
     if not multi[s, a]:  # a single outcome (always so in a static maze)
@@ -125,7 +125,7 @@ def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
     return acc / n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, absorbing,
           max_depth, depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng, sums, branch):
     """Algorithm 1's forward sweep from state ``s``.
@@ -204,6 +204,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
     cert_first = cert
     depth = 1
     discount = 1.0
+    stale = False
     while depth < max_depth and moving:
         if gate and vstr_on and sweep_should_stop(cert, sweep_cert_thr):
             break
@@ -239,7 +240,13 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
             elif absorbing:
                 held[i] = V[x, a]                      # ends: the goal, or a state unknown
         if vstr_on:
-            cert = certainty(sums, valid_now, beta)
+            # the exact certainty is needed only where it may reach the threshold, and at the end
+            stale = not gate or (certainty_bound(sums, valid_now, beta)
+                                 < sweep_cert_thr - 1e-12)
+            if not stale:
+                cert = certainty(sums, valid_now, beta)
+    if stale:
+        cert = certainty(sums, valid_now, beta)
     return depth, cert_first, cert
 
 

@@ -167,7 +167,7 @@ N_SUMMARY = 12
 _SQRT2 = np.sqrt(2.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
             counts, total, best_slot, multi, done_m, sweeping, gate, vstr_on, mode, absorbing,
             max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums, branch):
@@ -192,10 +192,15 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
     return epsilon_greedy(sums, valid, epsilon, rng), 0, c1, c1
 
 
-@njit(cache=True)
-def _replay(n, rule, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+@njit(cache=True, inline="always")
+def _replay(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
             exp_pair, n_exp, alpha, gamma, rng):
-    """Dyna planning: n updates on uniformly drawn experienced (s, a) through the model."""
+    """Dyna planning: n updates on uniformly drawn experienced (s, a) through the model.
+
+    Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
+    model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
+    simulated transition, for every preset.
+    """
     m = n_exp[0]
     if m == 0:
         return
@@ -207,10 +212,7 @@ def _replay(n, rule, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
         if multi[s, a]:
             k = sample_slot(s, a, counts, total, best_slot, rng.random())
         r = reward_m[s, a, k]
-        if rule == RULE_EXPECTED:
-            target = r + gamma * expected_max_next(s, a, counts, total, best_slot, multi,
-                                                   done_m, succ, Q)
-        elif done_m[s, a, k]:
+        if done_m[s, a, k]:
             target = r
         else:
             target = r + gamma * max_q(Q, succ[s, k])
@@ -334,7 +336,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                 ps = s
                 pa = a
                 pr = r
-            elif rule == RULE_EXPECTED and total[s, a] > 0:
+            elif rule == RULE_EXPECTED and multi[s, a]:
+                # the model-based backup; with a single outcome seen it is the sample backup
                 target = r + gamma * expected_max_next(s, a, counts, total, best_slot, multi,
                                                        done_m, succ, Q)
                 td_update(Q, s, a, target, alpha)
@@ -343,7 +346,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             else:
                 td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
             if plan_per_step:
-                _replay(n_plan, rule, Q, succ, counts, total, best_slot, multi, reward_m,
+                _replay(n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
                         done_m, exp_pair, n_exp, alpha, gamma, rng)
         cell = new_cell
         s = s2
@@ -351,7 +354,7 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             reached = new_cell == goal_cell
             break
     if learn_q and (plan_per_episode or (plan_after_goal and reached)):
-        _replay(n_plan * steps, rule, Q, succ, counts, total, best_slot, multi, reward_m,
+        _replay(n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
                 done_m, exp_pair, n_exp, alpha, gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0

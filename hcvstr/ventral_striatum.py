@@ -18,10 +18,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["certainty", "softmax", "sweep_should_stop"]
+__all__ = ["certainty", "certainty_bound", "softmax", "sweep_should_stop"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def certainty(values, valid, beta):
     """Softmax certainty p1 − p2 of the valid entries of ``values``.
 
@@ -64,6 +64,31 @@ def certainty(values, valid, beta):
     return (1.0 - np.exp(beta * (m2 - m1))) / z
 
 
+@njit(cache=True, inline="always")
+def certainty_bound(values, valid, beta):
+    """An upper bound of :func:`certainty` from the two best branches only: tanh(β·Δ/2).
+
+    p1 − p2 = (1 − e^(−βΔ)) / Z with Z ≥ 1 + e^(−βΔ), Δ = Q_(1) − Q_(2). One exponential instead
+    of n: the sweep uses it to skip the exact value while it is certainly below threshold.
+    """
+    n = 0
+    m1 = -np.inf
+    m2 = -np.inf
+    for i in range(values.shape[0]):
+        if not valid[i]:
+            continue
+        n += 1
+        v = values[i]
+        if v > m1:
+            m2 = m1
+            m1 = v
+        elif v > m2:
+            m2 = v
+    if n < 2:
+        return 1.0
+    return np.tanh(0.5 * beta * (m1 - m2))
+
+
 def softmax(values: np.ndarray, beta: float = 1.0) -> np.ndarray:
     """Softmax probabilities exp(β·v) / Σ exp(β·v) (numerically stable; for analysis and tests)."""
     v = np.asarray(values, dtype=float)
@@ -71,7 +96,7 @@ def softmax(values: np.ndarray, beta: float = 1.0) -> np.ndarray:
     return e / e.sum()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sweep_should_stop(cert, sweep_cert_thr):
     """The stop rule of Algorithm 1, line 16: stop once ``cert >= SweepCertThr``."""
     return cert >= sweep_cert_thr

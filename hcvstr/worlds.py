@@ -284,7 +284,7 @@ class Mover:
 # Compiled step functions (shared by the agents' episode loop and GridWorld.step)
 # ----------------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def choosable_now(cell, static_choosable, cell_x, cell_y, occ, out):
     """Fill ``out[8]`` with the actions choosable now at ``cell`` (corner rule with movers).
 
@@ -306,20 +306,20 @@ def choosable_now(cell, static_choosable, cell_x, cell_y, occ, out):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _footprint_has(px, py, w, h, x, y):
     """Whether cell (x, y) lies in the w×h block with top-left (px, py)."""
     return px <= x < px + w and py <= y < py + h
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _paint(occ, px, py, w, h, delta):
     for yy in range(py, py + h):
         for xx in range(px, px + w):
             occ[yy, xx] += delta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
                    robot_x, robot_y):
     """Advance every moving obstacle by one time step; the robot's cell is never entered.
@@ -354,7 +354,7 @@ def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir
             mv_acc[m] -= 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def resolve_move(cell, a, cell_x, cell_y, cell_of, occ):
     """Resolve action ``a`` from ``cell`` against walls and the current obstacle occupancy.
 
@@ -377,7 +377,7 @@ def resolve_move(cell, a, cell_x, cell_y, cell_of, occ):
     return target, False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step_reward(cell, new_cell, collided, phi, terminal_r, r_obs, r_0, potential, shaping_gamma):
     """Reward of one move and whether it ends the episode: ``(r, done)``.
 
