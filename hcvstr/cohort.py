@@ -145,7 +145,8 @@ def _on_dask(protocol: Protocol, todo: list[int], scheduler: str,
              jobs: int) -> Iterator[tuple[int, xr.Dataset]]:
     """Submit the subjects to a Dask cluster (an address, or ``"local"``)."""
     try:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise ConfigError("--scheduler: needs dask.distributed, which is not installed "
                           "(pip install 'hcvstr[dask]')") from None

@@ -25,11 +25,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+# standard library from Python 3.11 on (ruff's py310 target takes it for a third-party module)
+import tomllib
 
 # hcvstr
 from .params import AgentParams, ConfigError, RewardParams, did_you_mean, from_mapping
@@ -380,24 +382,28 @@ class _Checker:
 
     def error(self, path: Key, what: str) -> ConfigError:
         """The error for ``path``: ``file:line: key: what``."""
-        return ConfigError(f"{self.where(path)}: {_dotted(path)}: {what}")
+        key = f"{_dotted(path)}: " if path else ""
+        return ConfigError(f"{self.where(path)}: {key}{what}")
 
     def expect(self, path: Key, expected: str, value: Any, example: str) -> ConfigError:
         """The error for a wrong value."""
         return self.error(path, f"expected {expected}, got {_fmt(value)} (e.g. {example})")
 
     def table(self, data: Mapping, path: Key, allowed: Sequence[str], example: str,
-              required: Sequence[str] = ()) -> Mapping:
-        """Check that ``data`` is a table with known keys only and the required ones."""
+              required: Mapping[str, str] | None = None) -> Mapping:
+        """Check that ``data`` is a table with known keys only and the required ones.
+
+        ``required`` maps each required key to an example of it.
+        """
         if not isinstance(data, Mapping):
             raise self.expect(path, "a table", data, example)
         for key in data:
             if key not in allowed:
                 raise self.error(path + (key,), f"unknown key{did_you_mean(key, allowed)}; "
                                                 f"expected one of {', '.join(allowed)}")
-        for key in required:
+        for key, key_example in (required or {}).items():
             if key not in data:
-                raise self.error(path, f"missing key '{key}' (e.g. {example})")
+                raise self.error(path, f"missing key '{key}' (e.g. {key_example})")
         return data
 
     def integer(self, value: Any, path: Key, minimum: int, example: str) -> int:
@@ -455,20 +461,22 @@ def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        m = re.search(r"\(at line (\d+), column \d+\)", str(err))
-        where = f"{source}:{m.group(1)}" if m else source
-        raise ConfigError(f"{where}: not valid TOML: {err}") from None
+        m = re.search(r" \(at line (\d+), column (\d+)\)", str(err))
+        if m is None:
+            raise ConfigError(f"{source}: not valid TOML: {err}") from None
+        what = str(err).replace(m.group(0), f" (column {m.group(2)})")
+        raise ConfigError(f"{source}:{m.group(1)}: not valid TOML: {what}") from None
     ck = _Checker(source, text)
     ck.table(data, (), _TABLES, '[protocol] name = "tmaze"',
-             required=("protocol", "maze", "phases", "groups", "cohort"))
-    for key in _TABLES:
-        if key in data and key not in ("phases", "groups"):
-            ck.table(data[key], (key,), {"protocol": _PROTOCOL_KEYS, "maze": _MAZE_KEYS,
-                                          "agent": _AGENT_KEYS, "cohort": _COHORT_KEYS,
-                                          "record": _RECORD_KEYS}[key], f"[{key}]")
+             required={"protocol": '[protocol] name = "tmaze"',
+                       "maze": '[maze] layout = """..."""',
+                       "phases": '[[phases]] name = "goal-A", episodes = 50, goal = "A"',
+                       "groups": '[[groups]] name = "sham"',
+                       "cohort": "[cohort] subjects = 10, seed = 2024"})
 
     meta = data["protocol"]
-    ck.table(meta, ("protocol",), _PROTOCOL_KEYS, 'name = "tmaze-reversal"', required=("name",))
+    ck.table(meta, ("protocol",), _PROTOCOL_KEYS, 'name = "tmaze-reversal"',
+             required={"name": 'name = "tmaze-reversal"'})
     name = ck.string(meta["name"], ("protocol", "name"), 'name = "tmaze-reversal"')
     description = ck.string(meta.get("description", name), ("protocol", "description"),
                             'description = "goal A, then goal B"')
@@ -476,13 +484,15 @@ def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
                             'references = ["Huang, Zhang & Ruan 2024, Biomimetics 9:315"]')
 
     layout, rewards, movers = _maze(ck, data["maze"])
-    agent_table = dict(data.get("agent", {}))
+    agent_table = dict(ck.table(data.get("agent", {}), ("agent",), _AGENT_KEYS,
+                                'algorithm = "vte-dyna-q"'))
     algorithm = _algorithm(ck, agent_table.pop("algorithm", "vte-dyna-q"), ("agent", "algorithm"))
     agent = _params(ck, agent_table, ("agent",))
     phases, cues = _phases(ck, data["phases"], layout)
     groups = _groups(ck, data["groups"], algorithm, agent_table)
     cohort = data["cohort"]
-    ck.table(cohort, ("cohort",), _COHORT_KEYS, "subjects = 10", required=("subjects", "seed"))
+    ck.table(cohort, ("cohort",), _COHORT_KEYS, "subjects = 10",
+             required={"subjects": "subjects = 10", "seed": "seed = 2024"})
     subjects = ck.integer(cohort["subjects"], ("cohort", "subjects"), 1, "subjects = 10")
     seed = ck.integer(cohort["seed"], ("cohort", "seed"), 0, "seed = 2024")
     record = _record(ck, data.get("record", {}), sum(p.episodes for p in phases))
@@ -495,7 +505,7 @@ def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
 def _maze(ck: _Checker, maze: Mapping) -> tuple[Layout, RewardParams, tuple[Mover, ...]]:
     """The ``[maze]`` table: layout, reward parameters, movers (checked by building a world)."""
     example = 'layout = """\\n#####\\n#A.B#\\n##S##\\n#####\\n"""'
-    ck.table(maze, ("maze",), _MAZE_KEYS, example, required=("layout",))
+    ck.table(maze, ("maze",), _MAZE_KEYS, example, required={"layout": example})
     layout = parse_layout(maze["layout"], source=f"{ck.where(('maze', 'layout'))}: maze.layout")
     reward_values = {k: v for k, v in maze.items() if k not in ("layout", "movers")}
     for key, value in reward_values.items():
@@ -545,7 +555,8 @@ def _phases(ck: _Checker, raw: Any, layout: Layout) -> tuple[tuple[Phase, ...], 
     phases, cues, names = [], [], set()
     for i, table in enumerate(raw):
         path: Key = ("phases", i)
-        ck.table(table, path, _PHASE_KEYS, example, required=("name", "episodes"))
+        ck.table(table, path, _PHASE_KEYS, example,
+                 required={"name": 'name = "goal-A"', "episodes": "episodes = 50"})
         name = ck.string(table["name"], path + ("name",), 'name = "goal-A"')
         if name in names:
             raise ck.error(path + ("name",), f"phase name {name!r} used twice; each phase needs "
@@ -604,7 +615,9 @@ def _switch(ck: _Checker, table: Mapping, path: Key, kind: str) -> Switch | None
         raise ck.error(path + ("switch",), "expected exactly one of after_consecutive_correct "
                                            f"or every (e.g. {example})")
     (rule, n), = sw.items()
-    return Switch(rule, ck.integer(n, path + ("switch", rule), 1, f"{rule} = 5"))
+    rule_example = {"every": "every = 20", "after_consecutive_correct":
+                    "after_consecutive_correct = 5"}[rule]
+    return Switch(rule, ck.integer(n, path + ("switch", rule), 1, rule_example))
 
 
 def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping) -> tuple[Group, ...]:
@@ -615,7 +628,7 @@ def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping) -> tuple[Gro
     groups, names = [], set()
     for i, table in enumerate(raw):
         path: Key = ("groups", i)
-        ck.table(table, path, _GROUP_KEYS, example, required=("name",))
+        ck.table(table, path, _GROUP_KEYS, example, required={"name": 'name = "sham"'})
         name = ck.string(table["name"], path + ("name",), 'name = "sham"')
         if name in names:
             raise ck.error(path + ("name",), f"group name {name!r} used twice; each group needs "
@@ -638,6 +651,7 @@ def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping) -> tuple[Gro
 def _record(ck: _Checker, table: Mapping, n_episodes: int) -> tuple[int, ...]:
     """The ``[record]`` table: episode indices (negative counts from the end)."""
     example = "episodes = [0, 49, 50, -1]"
+    ck.table(table, ("record",), _RECORD_KEYS, example)
     episodes = table.get("episodes", [])
     ok = isinstance(episodes, list) and all(
         isinstance(k, int) and not isinstance(k, bool) and -n_episodes <= k < n_episodes

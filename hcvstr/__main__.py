@@ -1,0 +1,7 @@
+"""``python -m hcvstr``: the same as the ``hcvstr`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
