@@ -179,8 +179,8 @@ def _analyze(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(" ".join(str(p) for p in parts), file=sys.stderr)
 
-    write_report(args.result, args.output, progress=say)
-    print(f"report written to {args.output}")
+    report = write_report(args.result, args.output, progress=say)
+    print(f"report written to {report}")
     return EXIT_OK
 
 

@@ -25,6 +25,7 @@ import sys
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 
 # framework
@@ -97,82 +98,95 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
         cannot be reached or is not installed.
     """
     check_output(out, force=force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    store = PartStore(out, run_key(protocol), discard_other=force)
-    done = store.done()
-    todo = [s for s in range(protocol.n_subjects) if s not in done]
     n_ep = protocol.n_episodes
     bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
-    with tqdm(total=protocol.n_subjects, initial=len(done), desc="subjects", unit="rat",
-              position=0, **bars) as subjects, \
-            tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep, desc="episodes",
-                 unit="ep", position=1, **bars) as episodes:
-        live = episodes.update if scheduler is None and jobs == 1 else None
-        for subject, ds in _execute(protocol, todo, jobs=jobs, scheduler=scheduler,
-                                    episodes=live):
-            store.write(subject, ds)
-            subjects.update(1)
-            if live is None:
-                episodes.update(n_ep)
+    with _workers(jobs, scheduler) as run_subjects:        # bad --scheduler: nothing written
+        store = PartStore(out, run_key(protocol), discard_other=force)
+        done = store.done()
+        todo = [s for s in range(protocol.n_subjects) if s not in done]
+        with tqdm(total=protocol.n_subjects, initial=len(done), desc="subjects", unit="rat",
+                  position=0, **bars) as subjects, \
+                tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep,
+                     desc="episodes", unit="ep", position=1, **bars) as episodes:
+            for subject, ds in run_subjects(protocol, todo, episodes.update):
+                store.write(subject, ds)
+                subjects.update(1)
     write_atomic(combine(store.read_all(protocol.n_subjects), protocol), out)
     store.remove()
     return out
 
 
-def _execute(protocol: Protocol, todo: list[int], *, jobs: int, scheduler: str | None,
-             episodes: Callable[[int], object] | None) -> Iterator[tuple[int, xr.Dataset]]:
-    """Yield ``(subject, dataset)`` as subjects finish, wherever they run."""
-    if not todo:
-        return
-    if scheduler is not None:
-        yield from _on_dask(protocol, todo, scheduler, jobs)
-    elif jobs == 1:
-        for s in todo:
-            yield s, subject_job(protocol, s, episodes)
-    else:
-        spawn = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=spawn) as pool:
-            futures = {pool.submit(subject_job, protocol, s): s for s in todo}
-            try:
-                for f in as_completed(futures):
-                    yield futures[f], f.result()
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-
-
-def _on_dask(protocol: Protocol, todo: list[int], scheduler: str,
-             jobs: int) -> Iterator[tuple[int, xr.Dataset]]:
-    """Submit the subjects to a Dask cluster (an address, or ``"local"``)."""
-    try:
-        from dask.distributed import Client
-        from dask.distributed import as_completed as dask_completed
-    except ImportError:
-        raise ConfigError("--scheduler: needs dask.distributed, which is not installed "
-                          "(pip install 'hcvstr[dask]')") from None
-    with _dask_client(Client, scheduler, jobs) as client:
-        futures = {client.submit(subject_job, protocol, s, pure=False): s for s in todo}
-        try:
-            for f in dask_completed(futures):
-                yield futures[f], f.result()
-        finally:
-            client.cancel(list(futures))
+Runner = Callable[[Protocol, list[int], Callable[[int], object]],
+                  Iterator[tuple[int, xr.Dataset]]]
 
 
 @contextmanager
-def _dask_client(client_cls, scheduler: str, jobs: int):
+def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
+    """Where the subjects run: a runner yielding ``(subject, dataset)`` as each finishes.
+
+    The runner reports each subject's episodes to its ``progress`` callable: live when the
+    subjects run in this process, when each subject finishes elsewhere.
+    """
+    if scheduler is not None:
+        with _dask_client(scheduler, jobs) as client:
+            yield partial(_on_dask, client)
+    elif jobs == 1:
+        yield _in_process
+    else:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(
+            "spawn"))
+        try:
+            yield partial(_on_pool, pool)
+        finally:                                   # on Ctrl-C, do not wait for running subjects
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _in_process(protocol: Protocol, todo: list[int],
+                progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
+    for s in todo:
+        yield s, subject_job(protocol, s, progress)
+
+
+def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
+             progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
+    futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+    for f in as_completed(futures):
+        progress(protocol.n_episodes)
+        yield futures[f], f.result()
+
+
+def _on_dask(client, protocol: Protocol, todo: list[int],
+             progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
+    from dask.distributed import as_completed as dask_completed
+
+    futures = {client.submit(subject_job, protocol, s, pure=False): s for s in todo}
+    try:
+        for f in dask_completed(futures):
+            progress(protocol.n_episodes)
+            yield futures[f], f.result()
+    finally:
+        client.cancel(list(futures))
+
+
+@contextmanager
+def _dask_client(scheduler: str, jobs: int):
     """A client of an existing scheduler, or of a LocalCluster started (and stopped) here."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--scheduler: needs dask.distributed, which is not installed "
+                          "(pip install 'hcvstr[dask]')") from None
     if scheduler == "local":
-        from dask.distributed import LocalCluster
         with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None,
-                          silence_logs=logging.ERROR) as cluster, client_cls(cluster) as client:
+                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
             yield client
         return
     try:
-        client = client_cls(scheduler, timeout="10s")
+        client = Client(scheduler, timeout="10s")
     except (OSError, TimeoutError, ValueError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
-                          f"({type(err).__name__}); expected an address such as "
-                          "tcp://10.0.0.5:8786, or --scheduler local") from None
+                          f"({reason}); expected an address such as tcp://10.0.0.5:8786, or "
+                          "--scheduler local") from None
     with client:
         yield client

@@ -15,8 +15,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import secrets
 import shutil
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -258,8 +258,7 @@ def _encoding(ds: xr.Dataset) -> dict:
 
 def write_atomic(ds: xr.Dataset, path: Path) -> None:
     """Write ``ds`` to ``path`` as netCDF4 through a temporary file in the same directory."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         ds.to_netcdf(tmp, engine="netcdf4", encoding=_encoding(ds))
         os.replace(tmp, path)
@@ -349,27 +348,31 @@ def describe_result(path: Path) -> str:
     if not path.is_file():
         raise ConfigError(f"{path}: no such result file (e.g. results/tmaze_reversal.nc)")
     try:
-        ds = read(path)
+        ds = xr.open_dataset(path, engine="netcdf4")
     except (OSError, ValueError) as err:
         raise ConfigError(f"{path}: cannot be read as netCDF ({err})") from None
-    if "protocol_name" not in ds.attrs or "steps" not in ds:
-        raise ConfigError(f"{path}: not an hcvstr dataset (no protocol_name attribute or steps "
-                          "variable); expected a file written by hcvstr run")
-    a = ds.attrs
-    phases = ", ".join(f"{name} {int((ds.phase == name).sum())}"
-                       for name in dict.fromkeys(ds.phase.values.tolist()))
-    lines = [f"{path}: {a['protocol_name']} ({a.get('protocol_file', '?')}), hcvstr "
-             f"{a.get('hcvstr_version', '?')}, seed {a.get('root_seed', '?')}, created "
-             f"{a.get('created', '?')}",
-             f"  {ds.sizes['subject']} subjects, {ds.sizes['episode']} episodes ({phases}), "
-             f"{ds.sizes['event']} choice-point events, {ds.sizes.get('recorded', 0)} recorded "
-             "episodes"]
-    last = ds.episode >= ds.sizes["episode"] * 0.9
-    for name in dict.fromkeys(ds.group.values.tolist()):
-        g = ds.where(ds.group == name, drop=True)
-        lines.append(f"  {name:<16} {g.algorithm.values[0]:<18} n={g.sizes['subject']:<3} "
-                     f"reached {float(g.reached_goal.mean()):.0%}  correct "
-                     f"{float(g.correct.mean()):.0%}  steps (last 10%) "
-                     f"{float(g.steps.where(last).mean()):.1f}  VTE/trial "
-                     f"{float(g.vte_count.mean()):.2f}")
+    with ds:
+        if "protocol_name" not in ds.attrs or "steps" not in ds:
+            raise ConfigError(f"{path}: not an hcvstr dataset (no protocol_name attribute or "
+                              "steps variable); expected a file written by hcvstr run")
+        a = ds.attrs
+        phase = ds.phase.values
+        phases = ", ".join(f"{name} {int((phase == name).sum())}" for name in dict.fromkeys(phase))
+        lines = [f"{path}: {a['protocol_name']} ({a.get('protocol_file', '?')}), hcvstr "
+                 f"{a.get('hcvstr_version', '?')}, seed {a.get('root_seed', '?')}, created "
+                 f"{a.get('created', '?')}",
+                 f"  {ds.sizes['subject']} subjects, {ds.sizes['episode']} episodes ({phases}), "
+                 f"{ds.sizes['event']} choice-point events, {ds.sizes.get('recorded', 0)} "
+                 "recorded episodes"]
+        late = slice(int(ds.sizes["episode"] * 0.9), None)
+        per_trial = ds[["reached_goal", "correct", "steps", "vte_count"]].load()
+        groups = ds.group.values
+        for name in dict.fromkeys(groups):
+            g = per_trial.isel(subject=np.flatnonzero(groups == name))
+            algorithm = ds.algorithm.values[groups == name][0]
+            lines.append(f"  {name:<16} {algorithm:<18} n={g.sizes['subject']:<3} reached "
+                         f"{float(g.reached_goal.mean()):.0%}  correct "
+                         f"{float(g.correct.mean()):.0%}  steps (last 10%) "
+                         f"{float(g.steps.isel(episode=late).mean()):.1f}  VTE/trial "
+                         f"{float(g.vte_count.mean()):.2f}")
     return "\n".join(lines)

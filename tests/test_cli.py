@@ -50,13 +50,14 @@ def test_run_validate_info_exit_0(tmp_path, mini):
     ["run", "{mini}", "-o", "{out}", "--episodes-scale", "-1"],
     ["run", "{mini}", "-o", "{out}", "--subjects", "two"],
     ["run", "{mini}", "-o", "{out}", "--jobs", "2", "--scheduler", "tcp://127.0.0.1:9"],
+    ["run", "{mini}", "-o", "{out}", "--scheduler", "not an address"],
     ["run"],
     ["frobnicate"],
     ["info", "{tmp}/missing.nc"],
     ["info", "{mini}"],
     ["analyze", "{tmp}/missing.nc", "-o", "{tmp}/report"],
 ], ids=["validate-bad", "run-bad", "run-missing", "jobs-0", "scale-negative", "subjects-word",
-        "jobs-with-remote-scheduler", "run-no-protocol", "unknown-command", "info-missing",
+        "jobs-with-remote-scheduler", "scheduler-not-an-address", "run-no-protocol", "unknown-command", "info-missing",
         "info-not-netcdf", "analyze-missing"])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, mini, bad, args):
     out = tmp_path / "out.nc"
