@@ -392,6 +392,7 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
 def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame:
     card = card.copy()
     card["p_adjusted"] = card["p"]
+    card["expected"] = ""
     tested = card["reproduced"] != "not tested"
     for (_, fam), idx in card[tested].groupby(["dataset", "family"]).groups.items():
         if fam:

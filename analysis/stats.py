@@ -156,10 +156,8 @@ def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                           f"{d[groups].nunique()}: add subjects to the protocol's [cohort], "
                           "e.g. `subjects = 10`")
     model = smf.mixedlm(formula, d, groups=d[groups])
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ConvergenceWarning)
-        res = model.fit(reml=reml)
-    note = "REML" if reml else "ML"
+    res, caught, method = _fit_mixed(model, reml)
+    note = ("REML" if reml else "ML") + (f"; fitted with {method}" if method else "")
     if not res.converged or any(issubclass(w.category, ConvergenceWarning) for w in caught):
         note += "; optimiser warning (random-intercept variance may be at 0)"
     names = model.exog_names
@@ -180,6 +178,30 @@ def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                          n_subjects=int(d[groups].nunique()), n_obs=int(len(d)),
                          formula=f"{formula} + (1 | {groups})", note=note))
     return tidy(rows)
+
+
+def _fit_mixed(model, reml: bool):
+    """Fit, falling back to derivative-free optimisers when the gradient ones fail.
+
+    Degenerate data (a condition whose values are all equal, a random-intercept variance at 0)
+    can make the default BFGS/L-BFGS fits raise ``LinAlgError``; Powell's method then usually
+    converges to the boundary solution.
+    """
+    last: Exception | None = None
+    for method in (None, "powell", "nm"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                res = model.fit(reml=reml) if method is None else model.fit(reml=reml,
+                                                                             method=[method])
+            except (np.linalg.LinAlgError, ValueError) as err:
+                last = err
+                continue
+        if np.all(np.isfinite(res.bse_fe)):
+            return res, [w for w in caught if issubclass(w.category, ConvergenceWarning)], method
+    why = last or "no finite standard errors"
+    raise ValueError(f"the mixed model {model.formula!r} cannot be fitted ({why}); the data may "
+                     "be degenerate (a condition with a single value)")
 
 
 def _formula_columns(data: pd.DataFrame, formula: str) -> list[str]:
@@ -227,6 +249,9 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
     note = "GEE, exchangeable, bias-reduced sandwich SE"
     if any("converge" in str(w.message).lower() for w in caught):
         note += "; did not converge"
+    if not np.all(np.isfinite(res.bse)) or np.any(np.abs(res.params) > 15):
+        note += ("; quasi-complete separation (a condition with all trials correct or all "
+                 "wrong): the log odds ratio is not estimable")
     df = float(max(n_g - len(res.params), 1))
     rows = []
     for name in model.exog_names:
