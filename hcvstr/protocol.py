@@ -289,12 +289,11 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
         For a missing or unreadable file or any problem in its content.
     """
     path = resolve_protocol(name_or_path)
-    source = str(name_or_path) if Path(name_or_path).is_file() else str(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{source}: cannot read the protocol ({err})") from None
-    return parse_protocol(text, source=source)
+        raise ConfigError(f"{path}: cannot read the protocol ({err})") from None
+    return parse_protocol(text, source=str(path))
 
 
 # ----------------------------------------------------------------------------------------------
