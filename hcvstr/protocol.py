@@ -31,7 +31,10 @@ from pathlib import Path
 from typing import Any
 
 # standard library from Python 3.11 on (ruff's py310 target takes it for a third-party module)
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 # hcvstr
 from .params import AgentParams, ConfigError, RewardParams, did_you_mean, from_mapping

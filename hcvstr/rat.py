@@ -319,8 +319,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             path += _SQRT2
         else:
             path += 1.0
-        if first_place < 0 and place_id[new_cell] >= 0:
-            first_place = place_id[new_cell]
+        if first_place < 0 and not hit and place_id[new_cell] >= 0:
+            first_place = place_id[new_cell]          # entered, not bumped while standing there
         if record:
             rec_reward[t] = r
             rec_collided[t] = hit

@@ -252,3 +252,17 @@ def test_bad_algorithm_and_lesion():
         Rat(w, params={"alpha": 0}, rng=np.random.default_rng(0))
     with pytest.raises(TypeError, match="numpy.random.Generator"):
         Rat(w, rng=np.random.RandomState(0))
+
+
+def test_choice_is_the_first_place_entered_not_a_bump_at_the_start():
+    world = GridWorld(TMAZE, rewards={"max_steps": 30})
+    rat = Rat(world, "q-learning", rng=np.random.default_rng(0))
+    n = 20
+    hist = rat.run(["B"] * n, epsilons=[1.0] * n, starts=["A"] * n, record=range(n))
+    names = {c: name for name, c in world.places.items()}
+    for k in range(n):
+        tr = hist.traces[k]
+        after = np.append(tr["cell"][1:], hist.episodes["end_cell"][k])
+        entered = [names[c] for c, hit in zip(after, tr["collided"], strict=True)
+                   if not hit and c in names]
+        assert hist.choices[k] == (entered[0] if entered else None)
