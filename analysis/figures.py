@@ -46,6 +46,7 @@ __all__ = [
     "maze_paths",
     "theta_sweep",
     "zidphi_distribution",
+    "gallery",
 ]
 
 #: The shared print style (rcParams).
@@ -533,3 +534,36 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
             ahead.set_ylabel("decoded position ahead of the rat (cells)")
             ahead.legend(title="first action", ncol=2, loc="upper left")
     return fig, ax
+
+
+def gallery(out_dir: str | Path, *, dpi: int = 90) -> list[Path]:
+    """Render every figure from small synthetic datasets (the images of ``docs/analysis.md``).
+
+    ``python -m analysis.figures docs/img`` regenerates them.
+    """
+    from .measures import trial_table as _trials
+    from .synthetic import make_dataset
+
+    sr = make_dataset("bett2012_spatial_reversal", n_subjects=6, seed=3)
+    tr = make_dataset("tmaze_reversal", n_subjects=6, seed=3)
+    dyn = make_dataset("huang2024_dynamic", n_subjects=4, seed=3)
+    t_sr, t_tr, t_dyn = _trials(sr), _trials(tr), _trials(dyn)
+    made = {
+        "learning_curves": learning_curves(t_dyn, window=3),
+        "sweep_certainty": sweep_certainty(t_tr),
+        "vte_by_group": vte_by_group(t_sr),
+        "zidphi": zidphi_distribution(t_sr),
+        "maze_paths": maze_paths(dyn),
+        "theta_sweep": theta_sweep(tr),
+    }
+    paths = []
+    for name, (fig, _) in made.items():
+        paths += save_figure(fig, out_dir, f"analysis_{name}", formats=("png",), dpi=dpi)
+    return paths
+
+
+if __name__ == "__main__":
+    import sys
+
+    for p in gallery(sys.argv[1] if len(sys.argv) > 1 else "docs/img"):
+        print(p)

@@ -188,7 +188,7 @@ def heading_changes(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     --------
     >>> at, d = heading_changes(np.array([0., 0, 0, 0]), np.array([2., 1, 0, 1]))
     >>> at.tolist(), (d / np.pi).round(3).tolist()
-    ([2, 2], [0.0, 1.0])
+    ([1, 2], [0.0, 1.0])
     """
     dx, dy = np.diff(x), np.diff(y)
     moving = (dx != 0) | (dy != 0)

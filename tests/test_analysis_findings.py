@@ -161,3 +161,9 @@ def test_bad_findings_files_raise_one_line_errors(tmp_path):
         assert "\n" not in str(err.value)
     with pytest.raises(ConfigError, match="no such findings file"):
         load_findings(tmp_path / "missing.toml")
+
+
+def test_docs_list_every_finding():
+    text = (Path(__file__).resolve().parents[1] / "docs" / "analysis.md").read_text()
+    for f in load_findings():
+        assert f"| `{f.id}` |" in text, f"docs/analysis.md has no row for {f.id}"

@@ -168,3 +168,12 @@ def test_trial_table_is_the_same_after_a_netcdf_round_trip(tmp_path):
     with xr.open_dataset(tmp_path / "r.nc", engine="netcdf4") as back:
         pd.testing.assert_frame_equal(M.trial_table(ds), M.trial_table(back.load()),
                                       check_dtype=False)
+
+
+@pytest.mark.parametrize("module", ["analysis.measures", "analysis.synthetic"])
+def test_docstring_examples(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
