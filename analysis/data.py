@@ -17,10 +17,15 @@ from __future__ import annotations
 
 # basic
 import re
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+# standard library from Python 3.11 on
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 # framework
 import numpy as np
@@ -58,9 +63,9 @@ HINT_RECORD = ("add a [record] table to the protocol naming the episodes to reco
 HINT_GROUPS = ("add a second [[groups]] table to the protocol, e.g. `[[groups]]` with "
                "`name = \"lesion\"` and `lesion = { hippocampus = 1.0 }`, and rerun `hcvstr run`")
 #: What to add to a protocol to get a goal switch.
-HINT_SWITCH = ("add a second [[phases]] table with another goal (e.g. `goal = \"B\"`), or a phase "
-               "with `goals = [\"A\", \"B\", \"D\"]` and `switch = { after_consecutive_correct = 5 }`, "
-               "and rerun `hcvstr run`")
+HINT_SWITCH = ("add a second [[phases]] table with another goal (e.g. `goal = \"B\"`), or a "
+               "phase with `goals = [\"A\", \"B\", \"D\"]` and "
+               "`switch = { after_consecutive_correct = 5 }`, and rerun `hcvstr run`")
 
 
 class MissingData(LookupError):

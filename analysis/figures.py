@@ -320,9 +320,8 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                     errorbar=_t_ci, palette=colours, edgecolor="0.2", linewidth=0.6,
                     err_kws={"linewidth": 0.9, "color": "0.1"}, capsize=0.15, ax=ax)
         sns.stripplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                      dodge=True, jitter=0.12, size=3, palette={k: "0.1" for k in order}, alpha=0.75,
-                      legend=False,
-                      ax=ax)
+                      dodge=True, jitter=0.12, size=3, palette={k: "0.1" for k in order},
+                      alpha=0.75, legend=False, ax=ax)
         ax.set_xlabel("")
         ax.set_ylabel(_label(measure))
         ax.legend(title=trial_type.replace("_", " "), loc="upper right")

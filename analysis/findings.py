@@ -22,7 +22,6 @@ Examples
 from __future__ import annotations
 
 # basic
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +37,7 @@ from hcvstr import ConfigError
 from hcvstr.params import did_you_mean
 
 from . import stats
-from .data import MissingData, normalise_name, open_result, protocol_key
+from .data import MissingData, normalise_name, open_result, protocol_key, tomllib
 from .measures import trial_table
 
 __all__ = [

@@ -221,7 +221,8 @@ def idphi(x: np.ndarray, y: np.ndarray, zone: np.ndarray) -> float:
     Up the stem, into the zone, back out, in again and on: two reversals of π each.
 
     >>> zone = np.zeros((5, 3), bool); zone[1:4, 1] = True
-    >>> idphi(np.array([1., 1, 1, 1, 1, 1, 1, 1]), np.array([4., 3, 2, 1, 2, 3, 2, 1]), zone) / np.pi
+    >>> x, y = np.ones(8), np.array([4., 3, 2, 1, 2, 3, 2, 1])
+    >>> idphi(x, y, zone) / np.pi
     2.0
     """
     xi, yi = np.asarray(x).astype(int), np.asarray(y).astype(int)
@@ -250,7 +251,9 @@ def choice_zone(world: GridWorld, radius: int = 1) -> np.ndarray:
     h, w = free.shape
     for c in cells:
         x, y = int(world.cell_x[c]), int(world.cell_y[c])
-        zone[max(0, y - radius):min(h, y + radius + 1), max(0, x - radius):min(w, x + radius + 1)] = True
+        rows = slice(max(0, y - radius), min(h, y + radius + 1))
+        cols = slice(max(0, x - radius), min(w, x + radius + 1))
+        zone[rows, cols] = True
     return zone & free
 
 

@@ -30,8 +30,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from . import figures, stats
-from .data import (HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of,
-                   world_of)
+from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of, world_of
 from .findings import scorecard
 from .measures import phase_spans, trial_table
 

@@ -356,7 +356,8 @@ def welch(x, y, *, term: str = "x - y", ci_level: float = 0.95) -> pd.DataFrame:
     x, y = _clean(x), _clean(y)
     if len(x) < 2 or len(y) < 2:
         raise MissingData(f"a two-group test needs at least two rats per group, got {len(x)} and "
-                          f"{len(y)}: add subjects to the protocol's [cohort], e.g. `subjects = 10`")
+                          f"{len(y)}: add subjects to the protocol's [cohort], e.g. "
+                          "`subjects = 10`")
     vx, vy = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
     est, se = x.mean() - y.mean(), math.sqrt(vx + vy)
     df = (vx + vy) ** 2 / (vx ** 2 / (len(x) - 1) + vy ** 2 / (len(y) - 1)) if se > 0 else np.nan

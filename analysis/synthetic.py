@@ -23,7 +23,6 @@ from __future__ import annotations
 
 # basic
 import argparse
-import tomllib
 from collections import deque
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
@@ -36,7 +35,10 @@ import xarray as xr
 from hcvstr import GridWorld
 from hcvstr.worlds import DX, DY
 
-__all__ = ["TEMPLATES", "DEFAULT_EFFECTS", "TEMPLATE_EFFECTS", "build_dataset", "make_dataset", "shortest_cells"]
+from .data import tomllib
+
+__all__ = ["TEMPLATES", "DEFAULT_EFFECTS", "TEMPLATE_EFFECTS", "build_dataset", "make_dataset",
+           "shortest_cells"]
 
 _TMAZE = """
 #########
@@ -94,7 +96,8 @@ def _phase(name: str, episodes: int, **keys: str) -> str:
     return f'[[phases]]\nname = "{name}"\nepisodes = {episodes}\n{body}'
 
 
-_SHAM_LESION = _groups(("sham", "vte-dyna-q", ""), ("lesion", "vte-dyna-q", "{ hippocampus = 1.0 }"))
+_SHAM_LESION = _groups(("sham", "vte-dyna-q", ""),
+                       ("lesion", "vte-dyna-q", "{ hippocampus = 1.0 }"))
 
 #: Protocol text of each synthetic shape: ``(protocol TOML, trial_ends)``.
 TEMPLATES: dict[str, tuple[str, str]] = {

@@ -1,17 +1,16 @@
 """The findings scorecard says yes on data built to agree and no on data built to contradict."""
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
+from _analysis_data import make_dataset
 
 from analysis import stats
 from analysis.data import normalise_name
 from analysis.findings import FINDINGS_FILE, load_findings, score_findings, scorecard
 from hcvstr import ConfigError
-
-from _analysis_data import make_dataset
 
 PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
 SHIPPED = ("tmaze_sweep_vs_nosweep", "tmaze_reversal", "bett2012_spatial_reversal",
@@ -129,7 +128,7 @@ def test_sweep_vs_no_sweep_contradicted():
     assert set(verdicts.values()) == {"no"}
 
 
-# ---- matching datasets, the findings file ---------------------------------------------------------
+# ---- matching datasets, the findings file -----------------------------------------------------
 
 def test_protocol_names_match_hyphenated_and_unknown_protocols_get_no_rows(tmp_path):
     ds = make_dataset("tmaze_reversal", n_subjects=2, seed=0, record=())

@@ -5,13 +5,19 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from _analysis_data import (
+    STRAIGHT,
+    TMAZE,
+    TURN_BACK_TWICE,
+    block_dataset,
+    event_dataset,
+    make_dataset,
+    turn_back_dataset,
+)
 
 from analysis import measures as M
 from analysis.data import MissingData, world_of
 from hcvstr import GridWorld
-
-from _analysis_data import (STRAIGHT, TMAZE, TURN_BACK_TWICE, block_dataset, event_dataset,
-                            make_dataset, turn_back_dataset)
 
 PI = math.pi
 

@@ -6,11 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from _analysis_data import make_dataset
 
 from analysis.report import write_report
 from hcvstr import ConfigError
-
-from _analysis_data import make_dataset
 
 FIGURES = ("learning_curves", "accuracy_curves", "sweep_certainty", "vte_by_group",
            "vte_around_switch", "behavioural_vte", "maze_paths", "theta_sweep")

@@ -10,13 +10,12 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from _analysis_data import TMAZE, planted_binary, planted_trials
 
 from analysis import stats
 from analysis.data import MissingData
 from analysis.stats import TIDY_COLUMNS
 from hcvstr import GridWorld
-
-from _analysis_data import TMAZE, planted_binary, planted_trials
 
 SEEDS = range(40)
 MAX_FALSE = 6
