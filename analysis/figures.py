@@ -136,11 +136,20 @@ def _label(measure: str) -> str:
 # Curves over episodes
 # ----------------------------------------------------------------------------------------------
 
+def _t_ci(v: np.ndarray) -> tuple[float, float]:
+    """95 % t interval of the mean (the mean twice with fewer than two values)."""
+    v = np.asarray(v, float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        m = float(v.mean()) if v.size else np.nan
+        return m, m
+    h = sps.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size)
+    return float(v.mean() - h), float(v.mean() + h)
+
+
 def _t_band(v: pd.Series) -> pd.Series:
-    n = v.notna().sum()
-    m = v.mean()
-    h = sps.t.ppf(0.975, n - 1) * v.std(ddof=1) / np.sqrt(n) if n > 1 else np.nan
-    return pd.Series({"mean": m, "lo": m - h, "hi": m + h})
+    lo, hi = _t_ci(v.to_numpy())
+    return pd.Series({"mean": v.mean(), "lo": lo, "hi": hi})
 
 
 def _phases_and_switches(ax: Axes, trials: pd.DataFrame, *, names: bool = True) -> None:
@@ -260,16 +269,6 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
 # ----------------------------------------------------------------------------------------------
 # VTE by group and trial type
 # ----------------------------------------------------------------------------------------------
-
-def _t_ci(v: np.ndarray) -> tuple[float, float]:
-    v = np.asarray(v, float)
-    v = v[np.isfinite(v)]
-    if v.size < 2:
-        m = float(v.mean()) if v.size else np.nan
-        return m, m
-    h = sps.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size)
-    return float(v.mean() - h), float(v.mean() + h)
-
 
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
                  by: str = "group", order: Sequence[str] | None = None, ax: Axes | None = None,
@@ -420,19 +419,20 @@ def maze_paths(ds: xr.Dataset, *, recorded: int = -1, by: str = "group", ax: Axe
     colours = palette(groups)
     offsets = np.linspace(-0.15, 0.15, len(groups)) if len(groups) > 1 else [0.0]
     h, w = world.layout.free.shape
+    lw = 1.4 if max(h, w) < 15 else 0.9
     with print_style():
-        fig, ax = _new(ax, fig, (SINGLE[0], SINGLE[0] * h / w + 0.4))
+        fig, ax = _new(ax, fig, (SINGLE[0] + 1.4, min(SINGLE[0] * h / w, 4.5) + 0.3))
         _draw_maze(ax, world, movers_of(ds))
         for g, off in zip(groups, offsets, strict=True):
             s = _median_rat(ds, np.nonzero(names == g)[0], episode)
             x, y = trajectory(ds, s, recorded, world)
             if not x.size:
                 continue
-            ax.plot(x + off, y + off, color=colours[g], lw=1.4, zorder=3,
+            ax.plot(x + off, y + off, color=colours[g], lw=lw, zorder=3,
                     label=f"{g} (rat {int(ds['subject_in_group'].values[s])})")
             ax.plot(x[-1] + off, y[-1] + off, "o", ms=3, color=colours[g], zorder=4)
         ax.set_title(f"episode {episode}", fontsize=7)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(len(groups) + 1, 3))
+        ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
     return fig, ax
 
 

@@ -130,7 +130,6 @@ def deliberation(ds: xr.Dataset) -> pd.DataFrame:
         ``deliberation_depth``, ``deliberation_certainty_first`` (after depth 1) and
         ``deliberation_certainty`` (when the sweep stopped); NaN means where there was none.
     """
-    n_s, n_e = ds.sizes["subject"], ds.sizes["episode"]
     index = pd.MultiIndex.from_product([ds["subject"].values.astype(int),
                                         ds["episode"].values.astype(int)],
                                        names=["subject", "episode"])
@@ -150,7 +149,6 @@ def deliberation(ds: xr.Dataset) -> pd.DataFrame:
     out["deliberation_depth"] = delib["depth"].mean().reindex(index)
     out["deliberation_certainty_first"] = delib["certainty_first"].mean().reindex(index)
     out["deliberation_certainty"] = delib["certainty"].mean().reindex(index)
-    assert len(out) == n_s * n_e
     return out.reset_index()
 
 

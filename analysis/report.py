@@ -115,18 +115,17 @@ def _step_trials(ds, t, r: _Report) -> str:
 
 
 def _step_summary(ds, t, r: _Report) -> str:
-    cols = {"path_length": "mean", "correct": "mean", "vte": "mean",
-            "deliberation_depth": "mean", "certainty_mean": "mean", "reached_goal": "mean"}
-    rats = t.groupby(["group", "subject"], sort=False).agg(
-        {c: "mean" for c in cols if c in t}).reset_index()
+    cols = ["path_length", "correct", "vte", "deliberation_depth", "certainty_mean",
+            "reached_goal"]
+    rats = (t.assign(**{c: t[c].astype(float) for c in cols})
+            .groupby(["group", "subject"], sort=False)[cols].mean().reset_index())
     rows = []
     for g, v in rats.groupby("group", sort=False):
         row = {"group": g, "algorithm": t.loc[t["group"] == g, "algorithm"].iloc[0],
                "n_rats": len(v)}
         for c in cols:
-            if c in v:
-                row[f"{c}_mean"] = v[c].mean()
-                row[f"{c}_sd"] = v[c].std(ddof=1)
+            row[f"{c}_mean"] = v[c].mean()
+            row[f"{c}_sd"] = v[c].std(ddof=1)
         rows.append(row)
     return r.table(pd.DataFrame(rows), "summary", "Per-group summary (mean and SD over rats of "
                    "each rat's mean over all trials)")
@@ -221,8 +220,7 @@ def _step_theta(ds, t, r: _Report) -> str:
 
 
 def _step_final_path(ds, t, r: _Report) -> str:
-    by = "group"
-    table = stats.final_path_length(t, by=by)
+    table = stats.final_path_length(t, by="group")
     d = table[table["analysis"] == "describe"]
     summary = "; ".join(f"{row.term.split('[')[1][:-1]} {row.estimate:.3g} ± {row.sd:.3g} "
                         f"[{row.ci_low:.3g}, {row.ci_high:.3g}]" for row in d.itertuples())

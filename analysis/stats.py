@@ -39,7 +39,7 @@ from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
 # hcvstr
-from hcvstr import GridWorld
+from hcvstr import ConfigError, GridWorld
 from hcvstr.worlds import ACTION_SLOT, DX, DY
 
 from .data import HINT_GROUPS, MissingData
@@ -58,7 +58,7 @@ __all__ = [
     "describe",
     "compare_groups",
     "final_path_length",
-    "shortest_path_length",
+    "shortest_euclidean_path",
     "episodes_to_criterion",
 ]
 
@@ -535,8 +535,11 @@ def final_path_length(trials: pd.DataFrame, *, by: str = "group", last_fraction:
     return out
 
 
-def shortest_path_length(world: GridWorld, start: str | int, goal: str | int) -> float:
-    """Shortest Euclidean path (1 per orthogonal move, √2 per diagonal) under the move rules."""
+def shortest_euclidean_path(world: GridWorld, start: str | int, goal: str | int) -> float:
+    """Shortest Euclidean path (1 per orthogonal move, √2 per diagonal) under the move rules.
+
+    The reference of ``path_length``; :func:`hcvstr.worlds.shortest_path_length` counts moves.
+    """
     nc = world.n_cells
     rows, cols, w = [], [], []
     for c in range(nc):
@@ -593,8 +596,8 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
             ref = np.nan
             if world is not None and measure == "path_length":
                 try:
-                    ref = shortest_path_length(world, start, goal)
-                except Exception:  # a goal that is not a place of this world
+                    ref = shortest_euclidean_path(world, start, goal)
+                except ConfigError:  # a goal that is not a place of this world
                     ref = np.nan
             best[(start, goal)] = ref if np.isfinite(ref) else float(v.min())
     for (s, b), blk in trials.sort_values("episode").groupby(["subject", "block"]):

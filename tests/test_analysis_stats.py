@@ -149,7 +149,7 @@ def test_compare_groups_and_final_path_length():
 
 def test_shortest_path_and_episodes_to_criterion():
     w = GridWorld(TMAZE)
-    assert stats.shortest_path_length(w, "S", "A") == 7.0  # no diagonal cuts the corners
+    assert stats.shortest_euclidean_path(w, "S", "A") == 7.0  # no diagonal cuts the corners
     lengths = [30, 20, 9, 8, 7, 7, 7, 7, 7, 7, 7, 7, 7, 7]
     trials = pd.DataFrame({"subject": 0, "group": "g", "algorithm": "g", "block": 0,
                            "episode": range(len(lengths)), "start": "S", "goal": "A",
