@@ -126,8 +126,9 @@ def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
 
 
 @njit(cache=True, inline="always")
-def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, absorbing,
-          max_depth, depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng, sums, branch):
+def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, mode,
+          absorbing, lookahead, max_depth, depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng,
+          sums, branch):
     """Algorithm 1's forward sweep from state ``s``.
 
     Parameters
@@ -140,7 +141,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
         The values the sweep accumulates: the dorsal striatum's Q, or the model's predicted
         rewards when the dorsal striatum is lesioned. Never-choosable actions hold −∞, which is
         the static action mask beyond depth 1.
-    succ, counts, total, best_slot, multi, done_m
+    succ, counts, total, best_slot, multi, done_m, r_hat
         The hippocampal model (see :class:`Hippocampus`).
     mode : int
         How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
@@ -149,6 +150,12 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
         knows nothing) keeps adding, at every further depth, the discounted value of that last
         step, so that it is compared fairly with branches still moving; False: it stops adding
         (the pitfall in which long detours out-sum the goal when values are positive).
+        Ignored with ``lookahead``.
+    lookahead : bool
+        False (Algorithm 1): a branch accumulates the values V of its steps. True
+        (``sweep_value = "lookahead"``): a branch's value is the n-step return the model
+        predicts, Σ_j γ_j·r̂(s^(j−1), a_j) over its steps so far plus γ_d·V at its last step; an
+        ended branch keeps its value.
     max_depth : int
         Max_depth (>= 1).
     depth_gamma : float
@@ -179,6 +186,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
     cur = np.empty(8, dtype=np.int64)
     prev = np.empty(8, dtype=np.int64)
     held = np.full(8, np.nan)        # value an ended branch keeps adding (NaN: not ended)
+    acc = np.zeros(8)                # lookahead: discounted predicted rewards along the branch
     for j in range(branch.shape[1]):
         for i in range(8):
             branch[i, j] = -1
@@ -189,6 +197,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
         if not valid_now[i]:
             continue
         sums[i] = V[s, i]
+        acc[i] = r_hat[s, i]
         prev[i] = i
         k = best_slot[s, i]
         if mode == SUCCESSOR_SAMPLE and multi[s, i]:
@@ -198,7 +207,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
         if k >= 0 and not done_m[s, i, k]:
             cur[i] = succ[s, k]
             moving = True
-        elif absorbing:
+        elif absorbing and not lookahead:
             held[i] = V[s, i]
     cert = certainty(sums, valid_now, beta) if vstr_on else np.nan
     cert_first = cert
@@ -227,7 +236,11 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
             cur[i] = -1
             if a < 0:
                 continue
-            sums[i] += discount * V[x, a]
+            if lookahead:
+                sums[i] = acc[i] + discount * V[x, a]
+                acc[i] += discount * r_hat[x, a]
+            else:
+                sums[i] += discount * V[x, a]
             prev[i] = a
             k = best_slot[x, a]
             if mode == SUCCESSOR_SAMPLE and multi[x, a]:
@@ -237,7 +250,7 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, mode, 
             if k >= 0 and not done_m[x, a, k]:
                 cur[i] = succ[x, k]
                 moving = True
-            elif absorbing:
+            elif absorbing and not lookahead:
                 held[i] = V[x, a]                      # ends: the goal, or a state unknown
         if vstr_on:
             # the exact certainty is needed only where it may reach the threshold, and at the end
@@ -390,7 +403,8 @@ class Hippocampus:
     def sweep(self, s: int, V: np.ndarray, *, max_depth: int, depth_gamma: float, beta: float,
               sweep_cert_thr: float, gate: bool = True, vstr_on: bool = True,
               valid_now: np.ndarray | None = None, successor: str = "most-probable",
-              branch_end: str = "absorbing", rng: np.random.Generator | None = None):
+              branch_end: str = "absorbing", value: str = "q-sum",
+              rng: np.random.Generator | None = None):
         """Run one forward sweep from state ``s`` (see :func:`sweep`).
 
         Returns
@@ -406,9 +420,9 @@ class Hippocampus:
         branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
         mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
         depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
-                             self.total, self.best_slot, self.multi, self.done, mode,
-                             branch_end == "absorbing", max(max_depth, 1), depth_gamma, beta,
-                             sweep_cert_thr, gate, vstr_on, rng, sums, branch)
+                             self.total, self.best_slot, self.multi, self.done, self.r_hat, mode,
+                             branch_end == "absorbing", value == "lookahead", max(max_depth, 1),
+                             depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng, sums, branch)
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 

@@ -86,6 +86,9 @@ class AgentParams:
     sweep_branch_end : {"absorbing", "stop"}, default="absorbing"
         Whether a branch that ends (in the goal, or where the model knows nothing) keeps adding
         the value of its last step at every further depth (compared fairly), or stops adding.
+    sweep_value : {"q-sum", "lookahead"}, default="q-sum"
+        What a branch adds up: Algorithm 1's discounted sum of the Q values along it, or the
+        model's n-step return Σ_j γ_j·r̂ + γ_d·Q at its last step.
     n_plan : int, default=20
         Dyna replays per real step (Dyna's n).
     plan_cadence : {"auto", "per-step", "per-episode", "after-goal"}, default="auto"
@@ -121,6 +124,10 @@ class AgentParams:
                                example='"absorbing"',
                                doc="a branch that ends (goal reached, or a state the model does "
                                    "not know) keeps adding its last step's value, or stops adding")
+    sweep_value: str = _p("q-sum", symbol="Q_i", units="", check="choice:q-sum|lookahead",
+                          example='"q-sum"',
+                          doc="branch value: the paper's sum of Q along the branch, or the "
+                              "model's n-step return (predicted rewards plus the last Q)")
     n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
                      doc="Dyna replays per real step of experience")
     plan_cadence: str = _p("auto", symbol="", units="", example='"per-episode"',

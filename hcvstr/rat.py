@@ -169,8 +169,9 @@ _SQRT2 = np.sqrt(2.0)
 
 @njit(cache=True, inline="always")
 def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
-            counts, total, best_slot, multi, done_m, sweeping, gate, vstr_on, mode, absorbing,
-            max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums, branch):
+            counts, total, best_slot, multi, done_m, r_hat, sweeping, gate, vstr_on, mode,
+            absorbing, lookahead, max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng,
+            valid, sums, branch):
     """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``."""
     if has_movers:
         choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
@@ -178,9 +179,9 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
         for i in range(8):
             valid[i] = choosable_cell[cell, i]
     if sweeping:
-        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, mode,
-                             absorbing, max_depth, depth_gamma, beta, sweep_cert_thr, gate,
-                             vstr_on, rng, sums, branch)
+        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
+                             mode, absorbing, lookahead, max_depth, depth_gamma, beta,
+                             sweep_cert_thr, gate, vstr_on, rng, sums, branch)
         if gate and vstr_on and c >= sweep_cert_thr:
             a = argmax_random(sums, valid, rng)       # certain: the best branch's first action
         else:
@@ -226,7 +227,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                 max_steps, r_obs, r_0, potential, shaping_gamma,
                 Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
                 alive_cell,
-                rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
+                rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
+                alpha, gamma,
                 depth_gamma, beta, sweep_cert_thr, epsilon, n_plan, plan_per_step,
                 plan_per_episode, plan_after_goal, rng,
                 record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
@@ -270,9 +272,10 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             break
         # -- Algorithm 1: choose the action at s ---------------------------------------------------
         a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
-                                  occ, counts, total, best_slot, multi, done_m, sweeping, gate,
-                                  vstr_on, mode, absorbing, max_depth, depth_gamma, beta,
-                                  sweep_cert_thr, epsilon, rng, valid, sums, branch)
+                                  occ, counts, total, best_slot, multi, done_m, r_hat, sweeping,
+                                  gate, vstr_on, mode, absorbing, lookahead, max_depth,
+                                  depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums,
+                                  branch)
         if pending:
             td_update(Q, ps, pa, pr + gamma * Q[s, a], alpha)
             pending = False
@@ -377,7 +380,8 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
               choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
               Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
               alive_cell,
-              rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha, gamma,
+              rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
+              alpha, gamma,
               depth_gamma, beta, sweep_cert_thr, epsilons, n_plan, plan_per_step,
               plan_per_episode, plan_after_goal, rng,
               record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
@@ -404,7 +408,8 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
                     place_id, choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
                     Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
                     alive_cell,
-                    rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, max_depth, alpha,
+                    rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
+                    alpha,
                     gamma, depth_gamma, beta, sweep_cert_thr, epsilons[e], n_plan,
                     plan_per_step, plan_per_episode, plan_after_goal, rng,
                     rec_e, rec_state, rec_action, rec_reward, rec_depth, rec_cert1,
@@ -667,7 +672,8 @@ class Rat:
                 self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.multi, hc.reward, hc.done,
                 hc.r_hat, hc.exp_pair, hc.n_exp, hc.alive_cell,
                 self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
-                self.mode, p.sweep_branch_end == "absorbing", max(1, p.max_depth), p.alpha,
+                self.mode, p.sweep_branch_end == "absorbing", p.sweep_value == "lookahead",
+                max(1, p.max_depth), p.alpha,
                 p.gamma, p.depth_gamma, p.beta, p.sweep_cert_thr, eps[e:end], p.n_plan,
                 self.plan_per_step, self.plan_per_episode, self.plan_after_goal, self.rng,
                 rec_now, rec["state"], rec["action"], rec["reward"], rec["depth"],

@@ -267,3 +267,16 @@ def test_untried_branch_stops_growing():
     out = hc2.sweep(c[4], Q, max_depth=8, depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99)
     assert out["depth"] == 1
     assert np.all(out["branch"] == -1)
+
+
+def test_lookahead_branch_value_is_the_models_n_step_return():
+    """sweep_value = "lookahead": Σ_j γ^(j−1)·r̂ along the branch + γ^(d−1)·Q at its last step."""
+    w, hc, Q, c = _tee_with_model()          # rewards 0 except entering A (10)
+    kw = dict(depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99, value="lookahead")
+    out = hc.sweep(c[4], Q, max_depth=3, **kw)
+    expected = {N: 0 + 0.25 * 5.0, E: 0.25 * 2.0, S: 0.25 * 1.0, W: 0.25 * 2.0}
+    for a, v in expected.items():
+        assert out["sums"][a] == pytest.approx(v), ACTIONS[a]
+    deeper = hc.sweep(c[4], Q, max_depth=4, **kw)
+    assert deeper["sums"][N] == pytest.approx(1.25)          # ended in A: keeps its value
+    assert deeper["sums"][E] == pytest.approx(0.125 * 5.0)
