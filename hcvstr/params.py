@@ -149,9 +149,11 @@ class RewardParams:
     """The world's reward function and episode length.
 
     ``r = r_goal`` on entering the goal (the episode ends); ``r = r_obs`` on a collision (the
-    robot stays); otherwise ``r = r_0 + lam·exp(−d(s')²/(2·sigma²))`` (``reward_form =
-    "gaussian"``, the paper's) or ``r = r_0 + shaping_gamma·Φ(s') − Φ(s)`` with
-    ``Φ = lam·exp(−d²/(2·sigma²))`` (``"potential"``, Ng, Harada & Russell 1999).
+    robot stays); otherwise ``r = r_0 + shaping_gamma·Φ(s') − Φ(s)`` with
+    ``Φ = lam·exp(−d²/(2·sigma²))`` (``reward_form = "potential"``, the default: Ng, Harada &
+    Russell 1999) or ``r = r_0 + lam·exp(−d(s')²/(2·sigma²))`` (``"gaussian"``, the paper's
+    literal form, under which loops beside the goal out-earn reaching it in mazes of the
+    paper's size at γ = 0.9; see ``docs/reproduction.md``).
     """
 
     r_goal: float = _p(10.0, symbol="R_goal", units="reward", check="float", example="10.0",
@@ -166,9 +168,10 @@ class RewardParams:
                              example="10.0",
                              doc="width of the Gaussian goal-distance term; unset: a third "
                                  "of the maze's larger side")
-    reward_form: str = _p("gaussian", symbol="", units="", check="choice:gaussian|potential",
-                          example='"gaussian"',
-                          doc="paper's Gaussian term, or potential-based shaping of it")
+    reward_form: str = _p("potential", symbol="", units="", check="choice:gaussian|potential",
+                          example='"potential"',
+                          doc="potential-based shaping of the Gaussian term (default), or the "
+                              "paper's Gaussian term added to each step")
     shaping_gamma: float = _p(0.9, symbol="γ_Φ", units="1", check="float[0,1]", example="0.9",
                               doc="γ of the potential-based form (set equal to the agent's gamma)")
     r_wrong: float = _p(0.0, symbol="R_wrong", units="reward", check="float", example="0.0",

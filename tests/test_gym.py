@@ -119,7 +119,7 @@ def test_mask_in_info_on_reset_and_every_step():
 def test_scripted_t_maze_exact():
     r_goal, r_obs, r_0, lam = 5.0, -0.5, -0.05, 0.2
     env = gymnasium.make(ENV_ID, layout=T_MAZE, goal="A", r_goal=r_goal, r_obs=r_obs, r_0=r_0,
-                         lam=lam)
+                         lam=lam, reward_form="gaussian")
     two_sigma2 = 2 * (7 / 3) ** 2  # sigma = max(width 7, height 6) / 3
 
     def shaped(d2):
@@ -151,7 +151,7 @@ def test_scripted_t_maze_exact():
 
 def test_options_goal_start_context():
     env = gymnasium.make(ENV_ID, layout=T_MAZE, goal="A", n_contexts=2, context=1, lam=0.2,
-                         r_0=0.0)
+                         r_0=0.0, reward_form="gaussian")
     obs, _ = env.reset(seed=0)
     assert obs == 8 + 7                      # context 1: state = 1 * n_cells + cell
     obs, _ = env.reset(options={"goal": "B", "start": [3, 2], "context": 0})

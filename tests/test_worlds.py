@@ -110,7 +110,8 @@ def test_collision_keeps_the_robot_in_place_and_costs_r_obs():
 # -- rewards --------------------------------------------------------------------------------------
 
 def test_gaussian_reward_on_given_cells():
-    world = GridWorld(TMAZE, rewards={"r_0": -0.3, "lam": 0.2, "sigma": 2.0, "r_goal": 7.0})
+    world = GridWorld(TMAZE, rewards={"r_0": -0.3, "lam": 0.2, "sigma": 2.0, "r_goal": 7.0,
+                                      "reward_form": "gaussian"})
     world.reset(goal="A")                     # A at (1, 1); S at (3, 4)
     _, r, term, _, info = world.step(ACTIONS.index("N"))   # to (3, 3): d² = 4 + 4 = 8
     assert info["xy"] == (3, 3) and not term
