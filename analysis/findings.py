@@ -389,7 +389,8 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
 
 
 def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame:
-    card = card.copy()
+    # every column, also when no finding could be tested (then no row has a p value)
+    card = card.reindex(columns=list(dict.fromkeys([*card.columns, *SCORECARD_COLUMNS])))
     card["p_adjusted"] = card["p"]
     card["expected"] = ""
     tested = card["reproduced"] != "not tested"

@@ -8,6 +8,7 @@
     hcvstr list
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--quiet]
+    hcvstr reproduce huang2024|bett2012|all [-o DIR] [--jobs N] [--quick] [--force]
 
 ``PROTOCOL`` is a path or the name of a shipped protocol (``hcvstr list``). Bad input of any kind
 prints one line on stderr naming the file or option, the key and what was expected, and exits
@@ -98,11 +99,31 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("result", metavar="RESULT.nc", type=Path)
     ana.add_argument("-o", "--output", metavar="REPORT_DIR", type=Path, required=True)
     ana.add_argument("--quiet", action="store_true", help="no progress messages")
+
+    rep = sub.add_parser("reproduce", help="run, analyse and score a paper's shipped protocols",
+                         description="Run a paper's shipped protocols at full size (each with "
+                                     "its own [cohort] seed), analyse each dataset, and write "
+                                     "DIR/<paper>/: datasets, reports, scorecard.csv, "
+                                     "summary.md. See docs/reproduction.md.")
+    rep.add_argument("paper", metavar="PAPER", choices=("huang2024", "bett2012", "all"),
+                     help="huang2024, bett2012 or all")
+    rep.add_argument("-o", "--output", metavar="DIR", type=Path,
+                     help="output directory (default: reproduction/, with --quick "
+                          "reproduction-quick/)")
+    rep.add_argument("--jobs", type=_count(1), default=2, metavar="N",
+                     help="local processes for the runs (default: 2)")
+    rep.add_argument("--quick", action="store_true",
+                     help="a shortened run (3 subjects per group, episodes x 0.2) that checks "
+                          "the pipeline, not the results")
+    rep.add_argument("--force", action="store_true", help="overwrite existing datasets")
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted).
+
+    ``hcvstr reproduce`` returns 1 when it finished but a report step failed.
+    """
     args = _parser().parse_args(argv)
     try:
         return _COMMANDS[args.command](args)
@@ -184,5 +205,50 @@ def _analyze(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    try:
+        from analysis.reproduce import paper_names, reproduce
+    except ImportError as err:
+        raise ConfigError(f"hcvstr reproduce: the analysis layer is not available ({err})"
+                          ) from None
+    out = args.output or Path("reproduction-quick" if args.quick else "reproduction")
+    papers = paper_names(args.paper)
+    started = time.perf_counter()
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    try:
+        written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
+                            progress=say)
+    except KeyboardInterrupt:
+        print("interrupted; finished subjects are kept in the datasets' .parts/ directories — "
+              "rerun with --force to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    failed = 0
+    for paper, summary in written.items():
+        meta = _json(summary.with_name("run.json"))
+        for r in meta["protocols"]:
+            failed += len(r["failed"])
+            print(f"{paper} {r['protocol']}: {r['total_s']:.1f} s (run {r['run_s']:.1f} s, "
+                  f"analysis {r['analysis_s']:.1f} s)")
+        print(f"{paper}: {meta['wall_s']:.1f} s; summary {summary}")
+    print(f"total wall time {time.perf_counter() - started:.1f} s")
+    if failed:
+        print(f"{failed} report step(s) failed; see the summaries and <protocol>/errors.log",
+              file=sys.stderr)
+        if not args.quick:        # tiny quick runs can be degenerate; a full run must not fail
+            return 1
+    return EXIT_OK
+
+
+def _json(path: Path) -> dict:
+    import json
+
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
 _COMMANDS = {"run": _run, "validate": _validate, "list": _list, "info": _info,
-             "analyze": _analyze}
+             "analyze": _analyze, "reproduce": _reproduce}
