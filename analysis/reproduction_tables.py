@@ -223,7 +223,11 @@ def load_reproduction(paper_dir: str | Path) -> Reproduction:
 
 def _load_all(reproduction_dir: str | Path) -> dict[str, Reproduction]:
     root = Path(reproduction_dir)
-    reps = {p.parent.name: load_reproduction(p.parent) for p in sorted(root.glob("*/run.json"))}
+    order = list(dict.fromkeys(e.paper for e in EXPERIMENTS))
+    found = sorted(root.glob("*/run.json"),
+                   key=lambda p: (order.index(p.parent.name) if p.parent.name in order
+                                  else len(order), p.parent.name))
+    reps = {p.parent.name: load_reproduction(p.parent) for p in found}
     if not reps:
         raise ConfigError(f"{root}: no reproduction found (expected <paper>/run.json written "
                           "by `hcvstr reproduce all -o DIR`)")
@@ -303,7 +307,7 @@ def _test(row: Mapping[str, Any]) -> str:
         df = f"({_df(row['df'])})" if _finite(row.get("df")) else ""
         stat = f": t{df} = {_num(row['statistic'])}"
     p_adj, p = row.get("p_adjusted"), row.get("p")
-    holm = _finite(p_adj) and _finite(p) and abs(float(p_adj) - float(p)) > 1e-12
+    holm = bool(row.get("family")) or "Holm" in str(row.get("rule", ""))
     ptxt = f"p{'_Holm' if holm else ''} = {_p(p_adj if _finite(p_adj) else p)}"
     return f"{name}{stat}, {ptxt}".replace("= <", "<")
 
