@@ -384,6 +384,9 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
     except MissingData as err:
         row.update(reproduced="not tested", note=str(err))
         return row
+    except (ValueError, np.linalg.LinAlgError) as err:    # degenerate data: no fit, no verdict
+        row.update(reproduced="not tested", note=f"the {f.test} model could not be fitted: {err}")
+        return row
     row["reproduced"] = ""  # decided in _decide after the Holm step
     return row
 
