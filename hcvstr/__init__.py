@@ -12,9 +12,43 @@ with, built from one module per brain area:
 - :mod:`hcvstr.rat` — the areas wired into one agent (six presets, lesions), compiled loop.
 """
 
-from .params import AgentParams, ConfigError, RewardParams
-from .rat import PRESETS, Episode, History, Lesion, Rat
-from .worlds import ACTIONS, GridWorld, Mover, parse_layout
+import hashlib as _hashlib
+from pathlib import Path as _Path
+
+
+def _purge_stale_compiled_code() -> None:
+    """Drop numba's on-disk cache when any compiled module's source changed.
+
+    numba keys a cached function on its own file only, but the episode loop inlines helpers
+    from every brain-area module: after an edit (or a ``git pull`` into an editable install)
+    the loop's cache would silently keep the old helpers. A stamp of all their sources guards
+    against that.
+    """
+    here = _Path(__file__).resolve().parent
+    sources = ("worlds.py", "hippocampus.py", "ventral_striatum.py", "dorsal_striatum.py",
+               "rat.py")
+    digest = _hashlib.sha256(b"".join((here / f).read_bytes() for f in sources)).hexdigest()
+    cache = here / "__pycache__"
+    stamp = cache / "compiled-sources.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        cache.mkdir(exist_ok=True)
+        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            f.unlink(missing_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+_purge_stale_compiled_code()
+
+from .params import AgentParams, ConfigError, RewardParams  # noqa: E402
+from .rat import PRESETS, Episode, History, Lesion, Rat  # noqa: E402
+from .worlds import ACTIONS, GridWorld, Mover, parse_layout  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -22,6 +22,25 @@ __all__ = ["certainty", "certainty_bound", "softmax", "sweep_should_stop"]
 
 
 @njit(cache=True, inline="always")
+def _top_two(values, valid):
+    """How many entries are valid, and the largest and second-largest valid values."""
+    n = 0
+    m1 = -np.inf
+    m2 = -np.inf
+    for i in range(values.shape[0]):
+        if not valid[i]:
+            continue
+        n += 1
+        v = values[i]
+        if v > m1:
+            m2 = m1
+            m1 = v
+        elif v > m2:
+            m2 = v
+    return n, m1, m2
+
+
+@njit(cache=True, inline="always")
 def certainty(values, valid, beta):
     """Softmax certainty p1 − p2 of the valid entries of ``values``.
 
@@ -40,19 +59,7 @@ def certainty(values, valid, beta):
         Largest minus second-largest softmax probability; 1.0 when only one branch exists, 0.0
         when none does or the two best tie.
     """
-    n = 0
-    m1 = -np.inf
-    m2 = -np.inf
-    for i in range(values.shape[0]):
-        if not valid[i]:
-            continue
-        n += 1
-        v = values[i]
-        if v > m1:
-            m2 = m1
-            m1 = v
-        elif v > m2:
-            m2 = v
+    n, m1, m2 = _top_two(values, valid)
     if n == 0:
         return 0.0
     if n == 1:
@@ -71,19 +78,7 @@ def certainty_bound(values, valid, beta):
     p1 − p2 = (1 − e^(−βΔ)) / Z with Z ≥ 1 + e^(−βΔ), Δ = Q_(1) − Q_(2). One exponential instead
     of n: the sweep uses it to skip the exact value while it is certainly below threshold.
     """
-    n = 0
-    m1 = -np.inf
-    m2 = -np.inf
-    for i in range(values.shape[0]):
-        if not valid[i]:
-            continue
-        n += 1
-        v = values[i]
-        if v > m1:
-            m2 = m1
-            m1 = v
-        elif v > m2:
-            m2 = v
+    n, m1, m2 = _top_two(values, valid)
     if n < 2:
         return 1.0
     return np.tanh(0.5 * beta * (m1 - m2))
