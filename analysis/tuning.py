@@ -42,7 +42,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 # hcvstr
-from hcvstr.params import RewardParams
+from hcvstr.params import AgentParams, RewardParams
 from hcvstr.protocol import Protocol, parse_protocol
 from hcvstr.task import run_subject
 
@@ -264,13 +264,13 @@ def search(jobs: int = 2) -> list[dict]:
 
 #: Parameters varied in the sensitivity table (halved and doubled around the chosen point).
 SENSITIVE = ["alpha", "gamma_horizon", "epsilon_start", "epsilon_final", "beta", "max_depth",
-             "sweep_cert_thr", "n_plan"]
+             "sweep_cert_thr", "n_plan", "r_goal", "r_obs", "r_0", "lam"]
 
 
 def _vary(point: Mapping, name: str, factor: float) -> dict:
     p = dict(point)
-    defaults = {"alpha": 0.1, "epsilon_start": 0.5, "epsilon_final": 0.01, "max_depth": 8,
-                "n_plan": 20, "beta": 1.0, "sweep_cert_thr": 0.2, "gamma": 0.9}
+    defaults = {f.name: f.default for f in dataclasses.fields(AgentParams)}
+    defaults.update({f.name: f.default for f in dataclasses.fields(RewardParams)})
     if name == "gamma_horizon":                      # halve / double the horizon 1/(1 − γ)
         g = p.get("gamma", defaults["gamma"])
         p["gamma"] = 1.0 - (1.0 - g) / factor
