@@ -396,6 +396,11 @@ def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame
     card = card.reindex(columns=list(dict.fromkeys([*card.columns, *SCORECARD_COLUMNS])))
     card["p_adjusted"] = card["p"]
     card["expected"] = ""
+    # a test that ran but estimated nothing (e.g. quasi-complete separation) has no verdict
+    no_p = (card["reproduced"] != "not tested") & ~np.isfinite(card["p"].astype(float))
+    card.loc[no_p, "reproduced"] = "not tested"
+    card.loc[no_p, "note"] = [f"{n}; no p value: the model estimated nothing".lstrip("; ")
+                              for n in card.loc[no_p, "note"].fillna("").astype(str)]
     tested = card["reproduced"] != "not tested"
     for (_, fam), idx in card[tested].groupby(["dataset", "family"]).groups.items():
         if fam:

@@ -106,7 +106,8 @@ class AgentParams:
     epsilon_start: float = _p(0.5, symbol="ε_0", units="1", check="float[0,1]", example="0.5",
                               doc="exploration probability at the first episode")
     epsilon_final: float = _p(0.01, symbol="ε_f", units="1", check="float[0,1]", example="0.01",
-                              doc="exploration probability reached at the last episode")
+                              doc="exploration probability approached at the last episode "
+                                  "(ε_K; episode K−1 has ε_f + (ε_0 − ε_f)/K)")
     beta: float = _p(1.0, symbol="β", units="1/Q", check="float>0", example="1.0",
                      doc="inverse temperature of the ventral-striatal softmax")
     max_depth: int = _p(8, symbol="Max_depth", units="steps", check="int>=0", example="8",

@@ -322,8 +322,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             path += _SQRT2
         else:
             path += 1.0
-        if first_place < 0 and not hit and place_id[new_cell] >= 0:
-            first_place = place_id[new_cell]          # entered, not bumped while standing there
+        if first_place < 0 and not hit and place_id[new_cell] >= 0 and new_cell != start_cell:
+            first_place = place_id[new_cell]          # entered: not bumped in, not the start
         if record:
             rec_reward[t] = r
             rec_collided[t] = hit
@@ -636,6 +636,11 @@ class Rat:
         goal_cells = np.array([w.cell(g) for g in goals], dtype=np.int64)
         start_cells = np.array([w.cell(x) for x in starts] if starts is not None
                                else [w.start_cell] * n, dtype=np.int64)
+        on_track = w.track_cells[start_cells]
+        if on_track.any():
+            e = int(np.argmax(on_track))
+            raise ConfigError(f"episode {e}: the start {(starts or ['S'])[e]!r} lies on a moving "
+                              "obstacle's track; start trials off the tracks")
         if np.any(start_cells == goal_cells):
             e = int(np.argmax(start_cells == goal_cells))
             raise ConfigError(f"episode {e}: the start is the goal {goals[e]!r}; the goal is "

@@ -332,7 +332,7 @@ def advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir
         if mv_len[m] == 0:
             continue
         mv_acc[m] += mv_speed[m]
-        while mv_acc[m] >= 1.0:
+        while mv_acc[m] >= 1.0 - 1e-9:        # tolerance: ten steps of 0.1 make one cell
             new = mv_off[m] + mv_dir[m]
             d = mv_dir[m]
             if new > mv_len[m] or new < 0:
@@ -525,6 +525,7 @@ class GridWorld:
         self.mv_size = np.zeros((m, 2), dtype=np.int64)
         self.mv_speed = np.zeros(m, dtype=np.float64)
         swept = np.zeros((h, w), dtype=np.int64)
+        self.track_cells = np.zeros(self.n_cells, dtype=bool)
         protected = {lay.start: "S", **{xy: k for k, xy in lay.places.items()}}
         for i, mv in enumerate(movers):
             where = f"{source}: maze.movers[{i}]"
@@ -558,6 +559,7 @@ class GridWorld:
                                 f"[{swept[yy, xx] - 1}] at row {yy + 1}, column {xx + 1}; "
                                 "tracks must not overlap")
                         swept[yy, xx] = i + 1
+            self.track_cells[self.cell_of[swept == i + 1]] = True
             self.mv_origin[i] = (x0, y0)
             self.mv_unit[i] = unit
             self.mv_len[i] = length
@@ -697,8 +699,9 @@ class GridWorld:
         c = self.cell(start)
         if c == self.cell(goal):
             raise ConfigError(f"start {start!r} is the goal; the goal is rewarded on entering it")
-        if self.occ[self.cell_y[c], self.cell_x[c]] > 0:
-            raise ConfigError(f"start {start!r} is under a moving obstacle now")
+        if self.track_cells[c]:
+            raise ConfigError(f"start {start!r} lies on a moving obstacle's track; start "
+                              "episodes off the tracks")
         return c
 
     @property

@@ -270,5 +270,24 @@ def test_choice_is_the_first_place_entered_not_a_bump_at_the_start():
         tr = hist.traces[k]
         after = np.append(tr["cell"][1:], hist.episodes["end_cell"][k])
         entered = [names[c] for c, hit in zip(after, tr["collided"], strict=True)
-                   if not hit and c in names]
+                   if not hit and c in names and names[c] != "A"]       # A is the start
         assert hist.choices[k] == (entered[0] if entered else None)
+
+
+def test_returning_to_the_start_place_is_not_the_trials_choice():
+    plus = "#########\n####N####\n####.####\n#W..C..E#\n####.####\n####S####\n#########"
+    world = GridWorld(plus, rewards={"max_steps": 60})
+    rat = Rat(world, "q-learning", rng=np.random.default_rng(3))
+    n = 100
+    hist = rat.run(["W"] * n, epsilons=[0.5] * n, starts=["N"] * n, terminals=[["E"]] * n)
+    assert "N" not in hist.choices
+    for choice, reached in zip(hist.choices, hist.episodes["reached_goal"], strict=True):
+        assert choice == ("W" if reached else choice)
+
+
+def test_a_start_on_a_moving_obstacles_track_is_refused():
+    world = GridWorld("##########\n#S.......#\n##########",
+                      movers=[{"size": [1, 1], "track": [[4, 1], [6, 1]], "speed": 1.0}])
+    rat = Rat(world, "q-learning", rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="lies on a moving obstacle's track"):
+        rat.run([(8, 1)], epsilons=[0.1], starts=[(5, 1)])

@@ -279,6 +279,19 @@ def test_python_stepping_refuses_bad_actions_and_starts():
         world.step(-1)
     with pytest.raises(ConfigError, match="is the goal"):
         world.reset(goal=(8, 1), start=[8, 1])
-    with pytest.raises(ConfigError, match="under a moving obstacle"):
+    with pytest.raises(ConfigError, match="lies on a moving obstacle's track"):
         world.reset(goal=(8, 1), start=[4, 1])
     assert world.cell([2, 1]) == world.cell((2, 1))
+
+
+def test_slow_mover_keeps_exact_time_despite_floating_point():
+    """0.1 added ten times is 0.9999999999999999: the block must still move every 10 steps."""
+    world = GridWorld(CORRIDOR, movers=[Mover((1, 1), ((3, 1), (7, 1)), speed=0.1)])
+    world.reset(goal=(8, 1))
+    moves = []
+    for t in range(1, 41):
+        before = int(world.mover_positions()[0, 0])
+        world.step(ACTIONS.index("W"))
+        if int(world.mover_positions()[0, 0]) != before:
+            moves.append(t)
+    assert moves == [10, 20, 30, 40]
