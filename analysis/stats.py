@@ -197,7 +197,8 @@ def _fit_mixed(model, reml: bool):
             except (np.linalg.LinAlgError, ValueError) as err:
                 last = err
                 continue
-        if np.all(np.isfinite(res.bse_fe)):
+            finite = np.all(np.isfinite(res.bse_fe))   # computed here: its warnings are caught
+        if finite:
             return res, [w for w in caught if issubclass(w.category, ConvergenceWarning)], method
     why = last or "no finite standard errors"
     raise ValueError(f"the mixed model {model.formula!r} cannot be fitted ({why}); the data may "
