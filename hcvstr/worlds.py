@@ -584,10 +584,6 @@ class GridWorld:
         """Top-left ``(x, y)`` of each moving obstacle now, shape (n_movers, 2)."""
         return self.mv_origin + self.mv_off[:, None] * self.mv_unit
 
-    def mover_state(self) -> tuple[np.ndarray, ...]:
-        """Copies of the movers' mutable state (offset, direction, accumulator, occupancy)."""
-        return (self.mv_off.copy(), self.mv_dir.copy(), self.mv_acc.copy(), self.occ.copy())
-
     # -- places, states and goals ---------------------------------------------------------------
     def cell(self, where: str | int | tuple[int, int] | list[int]) -> int:
         """Cell index of a named place, ``"S"``, an ``(x, y)`` pair, or a cell index."""

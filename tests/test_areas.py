@@ -280,3 +280,12 @@ def test_lookahead_branch_value_is_the_models_n_step_return():
     deeper = hc.sweep(c[4], Q, max_depth=4, **kw)
     assert deeper["sums"][N] == pytest.approx(1.25)          # ended in A: keeps its value
     assert deeper["sums"][E] == pytest.approx(0.125 * 5.0)
+
+
+def test_learned_model_scored_against_the_true_transition_table():
+    from hcvstr import Rat
+    w = GridWorld(TEE)
+    rat = Rat(w, "vte-dyna-q", rng=np.random.default_rng(0))
+    assert np.isnan(rat.hippocampus.model_accuracy())          # nothing experienced yet
+    rat.train(20, goal="A")
+    assert rat.hippocampus.model_accuracy() == 1.0              # a static maze: every pair right
