@@ -3,18 +3,18 @@
 Builds on the dataset that ``hcvstr run`` writes (``docs/datasets.md``); documented in
 ``docs/analysis.md``.
 
-- :mod:`analysis.measures` — internal deliberation, IdPhi / zIdPhi, trial labels, and
+- :mod:`hcvstr.analysis.measures` — internal deliberation, IdPhi / zIdPhi, trial labels, and
   :func:`trial_table`, one tidy row per trial;
-- :mod:`analysis.stats` — mixed models, repeated-measures ANOVA, logistic GEE, Holm, Welch /
+- :mod:`hcvstr.analysis.stats` — mixed models, repeated-measures ANOVA, logistic GEE, Holm, Welch /
   paired / TOST tests, learning-curve comparisons; every result a tidy table;
-- :mod:`analysis.findings` — the published findings of ``findings.toml`` and the scorecard;
-- :mod:`analysis.figures` — print-style figures, each taking and returning ``(fig, ax)``;
-- :mod:`analysis.report` — :func:`write_report`, behind ``hcvstr analyze``;
-- :mod:`analysis.synthetic` — small synthetic datasets with planted effects.
+- :mod:`hcvstr.analysis.findings` — the published findings of ``findings.toml`` and the scorecard;
+- :mod:`hcvstr.analysis.figures` — print-style figures, each taking and returning ``(fig, ax)``;
+- :mod:`hcvstr.analysis.report` — :func:`write_report`, behind ``hcvstr analyze``;
+- :mod:`hcvstr.analysis.synthetic` — small synthetic datasets with planted effects.
 
 Examples
 --------
->>> from analysis import open_result, trial_table, scorecard  # doctest: +SKIP
+>>> from hcvstr.analysis import open_result, trial_table, scorecard  # doctest: +SKIP
 >>> ds = open_result("result.nc")  # doctest: +SKIP
 >>> scorecard(ds)[["id", "reproduced"]]  # doctest: +SKIP
 """

@@ -6,8 +6,8 @@ directly, never through ``pyplot``, so they render without a display (the Agg ca
 no global state behind. :data:`PRINT_STYLE` is the shared style (8 pt sans-serif, no top/right
 spines, TrueType fonts in PDF, colour-blind palette); :func:`save_figure` writes PNG and PDF.
 
-A function whose data are missing raises :class:`analysis.data.MissingData` naming what to add to
-the protocol.
+A function whose data are missing raises :class:`~hcvstr.analysis.data.MissingData` naming what to
+add to the protocol.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: s
     Parameters
     ----------
     trials : pandas.DataFrame
-        From :func:`analysis.measures.trial_table`.
+        From :func:`hcvstr.analysis.measures.trial_table`.
     measure : str, default="path_length"
         Column to plot.
     by : str, default="group"
@@ -225,7 +225,7 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
     Parameters
     ----------
     trials : pandas.DataFrame
-        From :func:`analysis.measures.trial_table`.
+        From :func:`hcvstr.analysis.measures.trial_table`.
     by : str, default="group"
         One line per value.
     window : int, default=1
@@ -278,7 +278,7 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
     Parameters
     ----------
     trials : pandas.DataFrame
-        From :func:`analysis.measures.trial_table`.
+        From :func:`hcvstr.analysis.measures.trial_table`.
     measure : str, default="vte"
         Per-trial measure, averaged within each rat and trial type (``"vte"``, ``"zidphi"``,
         ``"vte_behav"``, ``"correct"``, …).
@@ -538,7 +538,7 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
 def gallery(out_dir: str | Path, *, dpi: int = 90) -> list[Path]:
     """Render every figure from small synthetic datasets (the images of ``docs/analysis.md``).
 
-    ``python -m analysis.figures docs/img`` regenerates them.
+    ``python -m hcvstr.analysis.figures docs/img`` regenerates them.
     """
     from .measures import trial_table as _trials
     from .synthetic import make_dataset

@@ -225,7 +225,7 @@ def select(trials: pd.DataFrame, where: Mapping[str, Any], *, needs: str = "") -
     Parameters
     ----------
     trials : pandas.DataFrame
-        From :func:`analysis.measures.trial_table`.
+        From :func:`hcvstr.analysis.measures.trial_table`.
     where : mapping
         ``column = value`` or ``column = [values]`` for any trial-table column, then, per subject
         in episode order: ``episode_min``/``episode_max`` (inclusive; negative counts from the
@@ -441,7 +441,7 @@ def scorecard(ds: xr.Dataset, *, trials: pd.DataFrame | None = None,
     ds : xarray.Dataset
         A run's dataset.
     trials : pandas.DataFrame, optional
-        Its :func:`~analysis.measures.trial_table` (computed when not given).
+        Its :func:`~hcvstr.analysis.measures.trial_table` (computed when not given).
     findings : sequence of Finding, optional
         Default: :func:`load_findings`.
 

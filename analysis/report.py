@@ -34,7 +34,7 @@ from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_o
 from .findings import scorecard
 from .measures import phase_spans, trial_table
 
-__all__ = ["write_report"]
+__all__ = ["ReportResult", "write_report"]
 
 
 @dataclass
@@ -421,8 +421,29 @@ def _markdown(ds: xr.Dataset, t: pd.DataFrame, r: _Report, source: Path) -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`write_report` wrote, and the steps it skipped or that failed.
+
+    Attributes
+    ----------
+    path : Path
+        ``report.md``.
+    skipped : tuple of (str, str)
+        ``(step, reason)`` of each step whose data the dataset lacks (a
+        :class:`~hcvstr.analysis.data.MissingData`), in step order.
+    failed : tuple of (str, str)
+        ``(step, "ErrorType: message")`` of each step that raised (traceback in
+        ``errors.log``), in step order.
+    """
+
+    path: Path
+    skipped: tuple[tuple[str, str], ...] = ()
+    failed: tuple[tuple[str, str], ...] = ()
+
+
 def write_report(dataset_path: str | Path, out_dir: str | Path, *,
-                 progress: Callable[[str], object] = print) -> Path:
+                 progress: Callable[[str], object] = print) -> ReportResult:
     """Write the figures, statistics, findings scorecard and ``report.md`` of one run.
 
     Parameters
@@ -436,8 +457,8 @@ def write_report(dataset_path: str | Path, out_dir: str | Path, *,
 
     Returns
     -------
-    Path
-        The path of ``report.md``.
+    ReportResult
+        The path of ``report.md`` and the skipped and failed steps.
 
     Raises
     ------
@@ -446,7 +467,7 @@ def write_report(dataset_path: str | Path, out_dir: str | Path, *,
 
     Examples
     --------
-    >>> write_report("result.nc", "report")  # doctest: +SKIP
+    >>> write_report("result.nc", "report").path  # doctest: +SKIP
     PosixPath('report/report.md')
     """
     source = Path(dataset_path)
@@ -474,4 +495,4 @@ def write_report(dataset_path: str | Path, out_dir: str | Path, *,
     path.write_text(_markdown(ds, t, r, source), encoding="utf-8")
     progress(f"wrote {path} ({len(r.figures)} figures, {len(r.tables)} tables, "
              f"{len(r.skipped)} skipped) in {time.perf_counter() - started:.1f} s")
-    return path
+    return ReportResult(path, tuple(r.skipped), tuple(r.errors))

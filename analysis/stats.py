@@ -567,7 +567,7 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
     Parameters
     ----------
     trials : pandas.DataFrame
-        From :func:`analysis.measures.trial_table`.
+        From :func:`hcvstr.analysis.measures.trial_table`.
     measure : {"path_length", "correct", "steps"}, default="path_length"
         What the criterion is on.
     window : int, default=10

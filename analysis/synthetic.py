@@ -16,7 +16,7 @@ Examples
 >>> sorted(set(ds["group"].values.tolist()))
 ['lesion', 'sham']
 
-From the shell, ``python -m analysis.synthetic bett2012_spatial_reversal out.nc`` writes one.
+From the shell, ``python -m hcvstr.analysis.synthetic bett2012_spatial_reversal out.nc`` writes one.
 """
 
 from __future__ import annotations
@@ -572,7 +572,7 @@ def _simulate_events(vte: np.ndarray, depth: np.ndarray, rng: np.random.Generato
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Write a synthetic dataset: ``python -m analysis.synthetic PROTOCOL OUT.nc``."""
+    """Write a synthetic dataset: ``python -m hcvstr.analysis.synthetic PROTOCOL OUT.nc``."""
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("protocol", choices=sorted(TEMPLATES))
     ap.add_argument("out")

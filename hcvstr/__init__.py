@@ -46,6 +46,24 @@ def _purge_stale_compiled_code() -> None:
 
 _purge_stale_compiled_code()
 
+
+def _source_checkout_subpackages() -> None:
+    """In a source checkout, find ``hcvstr.analysis`` and ``hcvstr.protocols`` at the top level.
+
+    An installed hcvstr (a wheel, or ``pip install -e .``, whose import finder follows the
+    ``package-dir`` map of ``pyproject.toml``) ships ``analysis/`` and ``protocols/`` as
+    ``hcvstr.analysis`` and ``hcvstr.protocols``. Run from a checkout with ``PYTHONPATH`` set to
+    it instead, only ``hcvstr/`` itself is found; adding the checkout's root to this package's
+    search path finds those two folders under the same names.
+    """
+    root = _Path(__file__).resolve().parents[1]
+    if ((root / "pyproject.toml").is_file() and (root / "analysis" / "__init__.py").is_file()
+            and (root / "protocols" / "__init__.py").is_file() and str(root) not in __path__):
+        __path__.append(str(root))
+
+
+_source_checkout_subpackages()
+
 from .params import AgentParams, ConfigError, RewardParams  # noqa: E402
 from .rat import PRESETS, Episode, History, Lesion, Rat  # noqa: E402
 from .worlds import ACTIONS, GridWorld, Mover, parse_layout  # noqa: E402

@@ -192,7 +192,7 @@ def _analyze(args: argparse.Namespace) -> int:
     if not args.result.is_file():
         raise ConfigError(f"{args.result}: no such result file (e.g. results/tmaze_reversal.nc)")
     try:
-        from analysis.report import write_report
+        from hcvstr.analysis.report import write_report
     except ImportError as err:
         raise ConfigError(f"hcvstr analyze: the analysis layer is not available ({err})") from None
 
@@ -201,7 +201,7 @@ def _analyze(args: argparse.Namespace) -> int:
             print(" ".join(str(p) for p in parts), file=sys.stderr)
 
     report = write_report(args.result, args.output, progress=say)
-    print(f"report written to {report}")
+    print(f"report written to {report.path}")
     return EXIT_OK
 
 
@@ -209,7 +209,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     import time
 
     try:
-        from analysis.reproduce import paper_names, reproduce
+        from hcvstr.studies.runner import paper_names, reproduce
     except ImportError as err:
         raise ConfigError(f"hcvstr reproduce: the analysis layer is not available ({err})"
                           ) from None

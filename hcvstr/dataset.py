@@ -105,9 +105,10 @@ _ACTION_FLAGS = {"flag_values": np.arange(8, dtype=np.int64), "flag_meanings": "
 
 
 def run_key(protocol: Protocol) -> str:
-    """A fingerprint of what a run computes: protocol text, the parameters every group resolves
-    to (so a change of a documented default is a different run), cohort size, scale, seed,
-    version.
+    """A fingerprint of what a run computes.
+
+    The protocol text, the parameters every group resolves to (so a change of a documented
+    default is a different run), cohort size, scale, seed, version.
 
     Parts whose key differs belong to another run and are never mixed into this one.
     """

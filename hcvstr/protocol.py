@@ -23,6 +23,7 @@ from __future__ import annotations
 
 # basic
 import dataclasses
+import importlib.resources
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -53,8 +54,9 @@ __all__ = [
     "parse_protocol",
 ]
 
-#: Where the shipped protocols live (the repository's top-level ``protocols/``).
-SHIPPED_DIR = Path(__file__).resolve().parents[1] / "protocols"
+#: Where the shipped protocols live: the package data of ``hcvstr.protocols`` (the
+#: repository's top-level ``protocols/`` folder, installed under that name).
+SHIPPED_DIR = Path(str(importlib.resources.files("hcvstr.protocols")))
 
 _TABLES = ("protocol", "maze", "agent", "phases", "groups", "cohort", "record")
 _PROTOCOL_KEYS = ("name", "description", "references")

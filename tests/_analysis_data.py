@@ -1,6 +1,6 @@
 """Hand-made and synthetic data for the analysis tests (shared by tests/test_analysis_*.py).
 
-Datasets follow docs/datasets.md exactly (built by :func:`analysis.synthetic.build_dataset`);
+Datasets follow docs/datasets.md exactly (built by :func:`hcvstr.analysis.synthetic.build_dataset`);
 trial tables for the statistics tests are plain DataFrames with planted effects.
 """
 
@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-
-from analysis.synthetic import build_dataset, make_dataset  # noqa: F401  (re-exported)
+from hcvstr.analysis.synthetic import build_dataset, make_dataset  # noqa: F401  (re-exported)
 
 #: The T-maze of issue 3's protocol example: C at (4, 3), S at (4, 5), A at (1, 1), B at (7, 1).
 TMAZE = """

@@ -9,11 +9,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from _analysis_data import make_dataset  # noqa: E402
+from hcvstr.analysis import figures as F  # noqa: E402
+from hcvstr.analysis.data import MissingData  # noqa: E402
+from hcvstr.analysis.measures import trial_table  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-
-from analysis import figures as F  # noqa: E402
-from analysis.data import MissingData  # noqa: E402
-from analysis.measures import trial_table  # noqa: E402
 
 
 @pytest.fixture(scope="module")

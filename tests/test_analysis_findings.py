@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import tomllib
 from _analysis_data import make_dataset
+from hcvstr.analysis import stats
+from hcvstr.analysis.data import normalise_name
+from hcvstr.analysis.findings import FINDINGS_FILE, load_findings, score_findings, scorecard
 
-from analysis import stats
-from analysis.data import normalise_name
-from analysis.findings import FINDINGS_FILE, load_findings, score_findings, scorecard
 from hcvstr import ConfigError
 
 PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"

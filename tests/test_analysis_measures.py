@@ -14,9 +14,9 @@ from _analysis_data import (
     make_dataset,
     turn_back_dataset,
 )
+from hcvstr.analysis import measures as M
+from hcvstr.analysis.data import MissingData, world_of
 
-from analysis import measures as M
-from analysis.data import MissingData, world_of
 from hcvstr import GridWorld
 
 PI = math.pi
@@ -176,7 +176,7 @@ def test_trial_table_is_the_same_after_a_netcdf_round_trip(tmp_path):
                                       check_dtype=False)
 
 
-@pytest.mark.parametrize("module", ["analysis.measures", "analysis.synthetic"])
+@pytest.mark.parametrize("module", ["hcvstr.analysis.measures", "hcvstr.analysis.synthetic"])
 def test_docstring_examples(module):
     import doctest
     import importlib

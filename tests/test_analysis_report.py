@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 import xarray as xr
 from _analysis_data import make_dataset
+from hcvstr.analysis.report import write_report
 
-from analysis.report import write_report
 from hcvstr import ConfigError
 
 FIGURES = ("learning_curves", "accuracy_curves", "sweep_certainty", "vte_by_group",
@@ -26,9 +26,11 @@ def test_full_report_on_a_complete_dataset(tmp_path):
     path = tmp_path / "sr.nc"
     make_dataset("bett2012_spatial_reversal", n_subjects=4, seed=2).to_netcdf(path)
     lines = []
-    md_path = write_report(path, tmp_path / "report", progress=lines.append)
+    result = write_report(path, tmp_path / "report", progress=lines.append)
+    md_path = result.path
     out = tmp_path / "report"
     assert md_path == out / "report.md"
+    assert result.skipped == () and result.failed == ()
     for name in FIGURES:
         for ext in ("png", "pdf"):
             assert (out / "figures" / f"{name}.{ext}").stat().st_size > 1000, name
@@ -57,7 +59,10 @@ def test_report_on_a_bare_dataset_names_what_to_add(tmp_path):
     path = tmp_path / "bare.nc"
     ds.to_netcdf(path)
     lines = []
-    md = write_report(path, tmp_path / "out", progress=lines.append).read_text()
+    result = write_report(path, tmp_path / "out", progress=lines.append)
+    md = result.path.read_text()
+    assert result.failed == () and len(result.skipped) >= 3
+    assert all(f"{step}: skipped — {why}" in "\n".join(lines) for step, why in result.skipped)
     notes = md.split("## Not in this report")[1]
     assert "add a [record] table" in notes and "`episodes = [0, 49, 99]`" in notes
     assert "add a second [[groups]] table" in notes

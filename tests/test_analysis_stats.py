@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from _analysis_data import TMAZE, planted_binary, planted_trials
+from hcvstr.analysis import stats
+from hcvstr.analysis.data import MissingData
+from hcvstr.analysis.stats import TIDY_COLUMNS
 
-from analysis import stats
-from analysis.data import MissingData
-from analysis.stats import TIDY_COLUMNS
 from hcvstr import GridWorld
 
 SEEDS = range(40)

@@ -57,7 +57,8 @@ def test_run_validate_info_exit_0(tmp_path, mini):
     ["info", "{mini}"],
     ["analyze", "{tmp}/missing.nc", "-o", "{tmp}/report"],
 ], ids=["validate-bad", "run-bad", "run-missing", "jobs-0", "scale-negative", "subjects-word",
-        "jobs-with-remote-scheduler", "scheduler-not-an-address", "run-no-protocol", "unknown-command", "info-missing",
+        "jobs-with-remote-scheduler", "scheduler-not-an-address", "run-no-protocol",
+        "unknown-command", "info-missing",
         "info-not-netcdf", "analyze-missing"])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, mini, bad, args):
     out = tmp_path / "out.nc"
@@ -117,7 +118,7 @@ def test_analyze_without_the_analysis_layer_exits_2(tmp_path, mini, monkeypatch,
     out = tmp_path / "mini.nc"
     assert main(["run", str(mini), "-o", str(out), "--quiet"]) == 0
     capsys.readouterr()
-    monkeypatch.setitem(sys.modules, "analysis.report", None)     # import fails
+    monkeypatch.setitem(sys.modules, "hcvstr.analysis.report", None)     # import fails
     assert main(["analyze", str(out), "-o", str(tmp_path / "rep")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("hcvstr analyze: the analysis layer is not available (")

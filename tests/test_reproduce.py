@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from hcvstr.analysis.findings import load_findings, scorecard
+from hcvstr.analysis.synthetic import make_dataset
 
-from analysis.findings import load_findings, scorecard
-from analysis.reproduce import PAPERS, QUICK_SCALE, QUICK_SUBJECTS
-from analysis.reproduction_tables import (
+from hcvstr.studies.reproduction_tables import (
     DEFAULT_DOC,
     DEFAULT_REPRODUCTION,
     EXPERIMENTS,
@@ -21,7 +21,7 @@ from analysis.reproduction_tables import (
     render_sections,
     update_document,
 )
-from analysis.synthetic import make_dataset
+from hcvstr.studies.runner import PAPERS, QUICK_SCALE, QUICK_SUBJECTS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -152,4 +152,4 @@ def test_experiment_verdict_words():
                     reason="no committed reproduction")
 def test_docs_reproduction_md_is_up_to_date():
     assert update_document(DEFAULT_DOC, DEFAULT_REPRODUCTION, check=True) is False, (
-        "docs/reproduction.md is out of date: run `python -m analysis.reproduction_tables`")
+        "docs/reproduction.md is out of date: run `python -m hcvstr.studies.reproduction_tables`")

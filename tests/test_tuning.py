@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from analysis import tuning
 from hcvstr.protocol import load_protocol, shipped_protocols
+from hcvstr.studies import tuning
 from hcvstr.worlds import parse_layout, shortest_path_length
 
 GOOD = dict(tmaze_sd_sweep=0.0, tmaze_sd_nosweep=1.0, reversal_learned=1.0,

@@ -21,8 +21,8 @@ task                  target (what the papers report)              shipped proto
 ====================  ===========================================  ==========================
 
 The objective is the number of targets met (each a yes/no decided by a rule fixed here), ties
-broken by the summed margins. Run ``python -m analysis.tuning search`` for the grid search and
-``python -m analysis.tuning sensitivity`` for the table of how each headline result moves when
+broken by the summed margins. Run ``python -m hcvstr.studies.tuning search`` for the grid search and
+``python -m hcvstr.studies.tuning sensitivity`` for the table of how each headline result moves when
 each parameter is halved or doubled; ``docs/reproduction.md`` records both.
 """
 
@@ -325,8 +325,8 @@ def render(search_results: list[dict], sensitivity_results: list[dict], top: int
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m analysis.tuning search|sensitivity|evaluate|render [--json FILE]``."""
-    ap = argparse.ArgumentParser(prog="python -m analysis.tuning",
+    """``python -m hcvstr.studies.tuning search|sensitivity|evaluate|render [--json FILE]``."""
+    ap = argparse.ArgumentParser(prog="python -m hcvstr.studies.tuning",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=["search", "sensitivity", "evaluate", "render"])
     ap.add_argument("--search", help="render: the search results (JSON)")

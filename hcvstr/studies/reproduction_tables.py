@@ -1,13 +1,13 @@
 """The tables of ``docs/reproduction.md`` and each paper's ``summary.md``, from a reproduction.
 
-Everything here is rendered from the files :func:`analysis.reproduce.reproduce` writes into
+Everything here is rendered from the files :func:`hcvstr.studies.runner.reproduce` writes into
 ``<reproduction>/<paper>/`` — ``run.json``, ``scorecard.csv``, ``extra_checks.csv``,
 ``path_lengths.csv`` and ``figures/`` — never from the datasets, so the document can be
 regenerated from a committed reproduction::
 
-    python -m analysis.reproduction_tables                      # rewrite docs/reproduction.md
-    python -m analysis.reproduction_tables --check              # exit 1 if it is out of date
-    python -m analysis.reproduction_tables --reproduction DIR --doc PATH
+    python -m hcvstr.studies.reproduction_tables                      # rewrite docs/reproduction.md
+    python -m hcvstr.studies.reproduction_tables --check              # exit 1 if it is out of date
+    python -m hcvstr.studies.reproduction_tables --reproduction DIR --doc PATH
 
 ``docs/reproduction.md`` holds the generated parts between marker lines
 ``<!-- BEGIN GENERATED: key -->`` and ``<!-- END GENERATED: key -->`` (keys:
@@ -399,7 +399,7 @@ def render_experiment(rep: Reproduction, exp: Experiment, link_base: Path | None
     lines.append("")
     if any(r["source"] == "extra" for r in rows):
         lines += ["† a claim of the paper not in `analysis/findings.toml`; tested by "
-                  "`analysis.reproduce.extra_checks` with the scorecard's rule on per-rat "
+                  "`hcvstr.studies.huang2024.extra_checks` with the scorecard's rule on per-rat "
                   "values (Welch between agents or mazes, Holm within each pair; paired t "
                   "within rats).", ""]
     figs = run.get("figures", []) if run else []
@@ -625,8 +625,8 @@ def update_document(doc: str | Path = DEFAULT_DOC,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m analysis.reproduction_tables``: 0 done or up to date, 1 out of date, 2 error."""
-    ap = argparse.ArgumentParser(prog="python -m analysis.reproduction_tables",
+    """``python -m hcvstr.studies.reproduction_tables``: 0 done or current, 1 stale, 2 error."""
+    ap = argparse.ArgumentParser(prog="python -m hcvstr.studies.reproduction_tables",
                                  description="Regenerate the tables of docs/reproduction.md "
                                              "from a reproduction.")
     ap.add_argument("--reproduction", type=Path, default=DEFAULT_REPRODUCTION, metavar="DIR",
