@@ -447,7 +447,8 @@ class _Checker:
         return tuple(names)
 
 
-def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
+def parse_protocol(text: str, *, source: str = "protocol",
+                   overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Protocol:
     """Validate a protocol's TOML text.
 
     Parameters
@@ -456,6 +457,9 @@ def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
         The file's content.
     source : str
         The file as it should be named in messages.
+    overrides : mapping of str to mapping, optional
+        Values set over the file's, by table: ``{"agent": {"gamma": 0.95}, "maze": {...}}``
+        (as if written at the end of that table; the tuning search varies values this way).
 
     Raises
     ------
@@ -470,6 +474,8 @@ def parse_protocol(text: str, *, source: str = "protocol") -> Protocol:
             raise ConfigError(f"{source}: not valid TOML: {err}") from None
         what = str(err).replace(m.group(0), f" (column {m.group(2)})")
         raise ConfigError(f"{source}:{m.group(1)}: not valid TOML: {what}") from None
+    for table, values in (overrides or {}).items():
+        data[table] = {**data.get(table, {}), **values}
     ck = _Checker(source, text)
     ck.table(data, (), _TABLES, '[protocol] name = "tmaze"',
              required={"protocol": '[protocol] name = "tmaze"',

@@ -5,7 +5,7 @@ import pytest
 
 from hcvstr.protocol import load_protocol, shipped_protocols
 from hcvstr.studies import tuning
-from hcvstr.worlds import parse_layout, shortest_path_length
+from hcvstr.worlds import shortest_path_length
 
 GOOD = dict(tmaze_sd_sweep=0.0, tmaze_sd_nosweep=1.0, reversal_learned=1.0,
             reversal_depth_rise=1.0, reversal_cert_drop=0.1, maze_path_vte=80.0,
@@ -22,13 +22,24 @@ def test_targets_all_met_on_agreeing_metrics_and_none_on_contradicting():
     assert not any(ok for ok, _ in tuning._targets(bad).values())
 
 
-def test_tuning_tasks_are_not_the_shipped_mazes():
-    shipped = {load_protocol(p).layout.text for p in shipped_protocols().values()}
-    for layout in (tuning.TMAZE, tuning.MAZE, tuning.PLUS):
-        assert parse_layout(layout).text not in shipped
-    lay = parse_layout(tuning.MAZE)
+def test_tuning_tasks_are_protocol_files_not_the_shipped_mazes():
+    assert sorted(p.stem for p in tuning.TASK_DIR.glob("*.toml")) == sorted(tuning.TASKS)
+    shipped = [load_protocol(p) for p in shipped_protocols().values()]
+    tasks = {name: tuning.task_protocol(name) for name in tuning.TASKS}
+    for name, proto in tasks.items():
+        assert proto.layout.text not in {p.layout.text for p in shipped}, name
+        assert proto.seed == tuning.TUNING_SEED, name
+    lay = tasks["maze"].layout
     assert shortest_path_length(lay.free, lay.start, lay.places["G"]) == 65
-    assert tuning.TUNING_SEED not in {load_protocol(p).seed for p in shipped_protocols().values()}
+    assert tuning.TUNING_SEED not in {p.seed for p in shipped}
+    assert "tuning" not in " ".join(shipped_protocols())          # not listed by hcvstr list
+
+
+def test_candidate_values_go_over_the_task_file():
+    p = tuning.task_protocol("serial", {"gamma": 0.95, "r_goal": 2.0, "sweep_value": "lookahead"})
+    assert p.agent.gamma == 0.95 and p.rewards.r_goal == 2.0
+    assert {g.params.sweep_value for g in p.groups} == {"lookahead"}
+    assert tuning.task_protocol("serial").agent.gamma != 0.95
 
 
 @pytest.mark.parametrize("name, factor, key, expected", [

@@ -21,9 +21,11 @@ task                  target (what the papers report)              shipped proto
 ====================  ===========================================  ==========================
 
 The objective is the number of targets met (each a yes/no decided by a rule fixed here), ties
-broken by the summed margins. Run ``python -m hcvstr.studies.tuning search`` for the grid search and
-``python -m hcvstr.studies.tuning sensitivity`` for the table of how each headline result moves when
-each parameter is halved or doubled; ``docs/reproduction.md`` records both.
+broken by the summed margins. Each task is a protocol file, ``hcvstr/studies/tuning_tasks/
+<task>.toml`` (:func:`task_protocol` sets the candidate values over it). Run
+``python -m hcvstr.studies.tuning search`` for the grid search and
+``python -m hcvstr.studies.tuning sensitivity`` for the table of how each headline result moves
+when each parameter is halved or doubled; ``docs/reproduction.md`` records both.
 """
 
 from __future__ import annotations
@@ -31,12 +33,15 @@ from __future__ import annotations
 # basic
 import argparse
 import dataclasses
+import importlib.resources
 import itertools
 import json
 import sys
 import time
 from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
 
 # framework
 import numpy as np
@@ -46,77 +51,30 @@ from hcvstr.params import AgentParams, RewardParams
 from hcvstr.protocol import Protocol, parse_protocol
 from hcvstr.task import run_subject
 
-__all__ = ["TASKS", "evaluate", "search", "sensitivity", "render", "SEARCH_SPACE"]
+__all__ = ["TASKS", "TASK_DIR", "task_protocol", "evaluate", "search", "sensitivity", "render",
+           "SEARCH_SPACE"]
 
 #: Root seed of every tuning task (the shipped protocols use others).
 TUNING_SEED = 777
 
-TMAZE = """
-###########
-#A.......B#
-#####C#####
-#####.#####
-#####.#####
-#####S#####
-###########
-"""
-
-MAZE = """
-############################
-#...........#..............#
-#...........#............G.#
-#...........#..............#
-#..........................#
-#######################C...#
-#.............###..........#
-#.............###..........#
-#.............###..........#
-#..........................#
-#..........................#
-#....C######################
-#..........................#
-#.................#........#
-#.................#........#
-#.................#........#
-#######################C...#
-#..........................#
-#..........................#
-#.S........................#
-#..........................#
-############################
-"""
-
-PLUS = """
-###########
-#####N#####
-#####.#####
-#W...C...E#
-#####.#####
-#####.#####
-#####.#####
-#####S#####
-###########
-"""
-
-
-def _protocol(layout: str, body: str, agent: Mapping, max_steps: int) -> Protocol:
-    """A tuning protocol from its layout, phases/groups and the candidate values.
-
-    Reward parameters among ``agent`` go to the ``[maze]`` table, the rest to ``[agent]``.
-    """
-    maze = {k: v for k, v in agent.items() if k in _REWARD_KEYS}
-    rest = {k: v for k, v in agent.items() if k not in _REWARD_KEYS}
-    text = (f'[protocol]\nname = "tuning"\n\n[maze]\nlayout = """{layout}"""\n'
-            f"max_steps = {max_steps}\n" + _toml(maze) + "\n[agent]\n" + _toml(rest) + "\n" +
-            body + f"\n[cohort]\nsubjects = 1\nseed = {TUNING_SEED}\n")
-    return parse_protocol(text, source="tuning")
-
+#: The tuning tasks' protocol files (package data): ``<task>.toml``.
+TASK_DIR = Path(str(importlib.resources.files("hcvstr.studies") / "tuning_tasks"))
 
 _REWARD_KEYS = {f.name for f in dataclasses.fields(RewardParams)}
 
 
-def _toml(values: Mapping) -> str:
-    return "".join(f"{k} = {json.dumps(v)}\n" for k, v in values.items())
+def task_protocol(task: str, agent: Mapping[str, Any] | None = None) -> Protocol:
+    """A tuning task's protocol (``tuning_tasks/<task>.toml``) with the candidate values.
+
+    Reward parameters among ``agent`` go over the file's ``[maze]`` table, the rest over its
+    ``[agent]`` table.
+    """
+    agent = dict(agent or {})
+    path = TASK_DIR / f"{task}.toml"
+    overrides = {"maze": {k: v for k, v in agent.items() if k in _REWARD_KEYS},
+                 "agent": {k: v for k, v in agent.items() if k not in _REWARD_KEYS}}
+    return parse_protocol(path.read_text(encoding="utf-8"), source=str(path),
+                          overrides=overrides)
 
 
 def _runs(protocol: Protocol, group: int, n: int):
@@ -124,19 +82,14 @@ def _runs(protocol: Protocol, group: int, n: int):
 
 
 def _tmaze(agent: Mapping, n: int = 10) -> dict[str, float]:
-    body = ('[[phases]]\nname = "A"\nepisodes = 50\ngoal = "A"\n\n'
-            '[[groups]]\nname = "sweep"\nagent = { algorithm = "vte-dyna-q" }\n\n'
-            '[[groups]]\nname = "nosweep"\nagent = { algorithm = "no-sweep" }\n')
-    proto = _protocol(TMAZE, body, {"algorithm": "vte-dyna-q", **agent}, 200)
+    proto = task_protocol("tmaze", agent)
     sd = [np.mean([r.episodes["path_length"][20:].std() for r in _runs(proto, g, n)])
           for g in (0, 1)]
     return {"tmaze_sd_sweep": sd[0], "tmaze_sd_nosweep": sd[1]}
 
 
 def _reversal(agent: Mapping, n: int = 10) -> dict[str, float]:
-    body = ('[[phases]]\nname = "A"\nepisodes = 60\ngoal = "A"\n\n'
-            '[[phases]]\nname = "B"\nepisodes = 60\ngoal = "B"\n\n[[groups]]\nname = "rat"\n')
-    proto = _protocol(TMAZE, body, {"algorithm": "vte-dyna-q", **agent}, 200)
+    proto = task_protocol("reversal", agent)
     runs = _runs(proto, 0, n)
     steps = np.array([r.episodes["steps"] for r in runs])
     depth = np.array([r.episodes["sweep_depth_mean"] for r in runs])
@@ -147,11 +100,9 @@ def _reversal(agent: Mapping, n: int = 10) -> dict[str, float]:
             "reversal_cert_drop": float(np.nanmean(cert[:, 50:60]) - np.nanmean(cert[:, 60:65]))}
 
 
-def _maze(agent: Mapping, n: int = 4, episodes: int = 800) -> dict[str, float]:
-    body = (f'[[phases]]\nname = "G"\nepisodes = {episodes}\ngoal = "G"\n\n' +
-            "".join(f'[[groups]]\nname = "{a}"\nagent = {{ algorithm = "{a}" }}\n\n'
-                    for a in ("vte-dyna-q", "dyna-q", "sarsa")))
-    proto = _protocol(MAZE, body, {"algorithm": "vte-dyna-q", **agent}, 1000)
+def _maze(agent: Mapping, n: int = 4) -> dict[str, float]:
+    proto = task_protocol("maze", agent)
+    episodes = proto.n_episodes
     tail = episodes // 10
     out = {}
     for g, name in enumerate(("vte", "dynaq", "sarsa")):
@@ -167,11 +118,7 @@ def _maze(agent: Mapping, n: int = 4, episodes: int = 800) -> dict[str, float]:
 
 
 def _serial(agent: Mapping, n: int = 8) -> dict[str, float]:
-    body = ('[[phases]]\nname = "sr"\nepisodes = 240\ngoals = ["E", "W", "N"]\n'
-            'switch = { after_consecutive_correct = 5 }\ntrial_ends = "at-choice"\n\n'
-            '[[groups]]\nname = "sham"\n\n[[groups]]\nname = "lesion"\n'
-            'lesion = { hippocampus = 1.0 }\n')
-    proto = _protocol(PLUS, body, {"algorithm": "vte-dyna-q", **agent}, 60)
+    proto = task_protocol("serial", agent)
     out = {}
     for g, name in enumerate(("sham", "lesion")):
         acc, pre, post = [], [], []
