@@ -1,0 +1,152 @@
+"""The package's layering (docs/architecture.md): no import cycle, every module on its floor.
+
+Imports are read with :mod:`ast` from the source files, so nothing is imported here; the heavy
+import checks run ``python -c`` in a subprocess.
+"""
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The source folders and the import names they install as (pyproject.toml, package-dir).
+PACKAGES = {"hcvstr": "hcvstr", "analysis": "hcvstr.analysis", "protocols": "hcvstr.protocols"}
+
+#: The floors, lowest first: a module imports only modules on lower floors (``analysis`` and
+#: ``studies`` each count as one floor; inside them only the cycle check applies). ``hcvstr``
+#: is the package itself (``hcvstr/__init__.py``, which re-exports the agent).
+FLOORS = (
+    ("params", "protocols"),
+    ("worlds",),
+    ("dorsal_striatum", "ventral_striatum"),
+    ("hippocampus",),
+    ("rat",),
+    ("hcvstr", "protocol", "gym"),
+    ("task",),
+    ("dataset",),
+    ("cohort",),
+    ("analysis",),
+    ("studies",),
+    ("cli",),
+    ("__main__",),
+)
+
+#: What a floor may not import although it is lower: the analysis reads datasets, it runs
+#: nothing.
+FORBIDDEN = {"analysis": ("task", "cohort")}
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for folder, package in PACKAGES.items():
+        for f in sorted((ROOT / folder).rglob("*.py")):
+            parts = [p for p in f.relative_to(ROOT / folder).with_suffix("").parts
+                     if p != "__init__"]
+            mods[".".join([package, *parts])] = f
+    return mods
+
+
+def _imports(name: str, path: Path, mods: dict[str, Path]) -> set[str]:
+    """The hcvstr modules ``name`` imports (a ``from P import m`` of a submodule: ``P.m``)."""
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    deps = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            deps |= {a.name for a in node.names if a.name in mods}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            subs = {f"{module}.{a.name}" for a in node.names} & set(mods)
+            if len(subs) < len(node.names) and module in mods:
+                subs.add(module)                    # a name defined in the module itself
+            deps |= subs
+    deps.discard(name)
+    return deps
+
+
+GRAPH = {name: _imports(name, path, _modules()) for name, path in _modules().items()}
+
+
+def _floor(module: str) -> tuple[int, str]:
+    parts = module.split(".")
+    key = "hcvstr" if parts == ["hcvstr"] else parts[1]
+    for level, names in enumerate(FLOORS):
+        if key in names:
+            return level, key
+    raise AssertionError(f"{module}: on no floor; add it to FLOORS and docs/architecture.md")
+
+
+def test_the_graph_sees_the_known_imports():
+    assert "hcvstr.rat" in GRAPH["hcvstr.task"]
+    assert "hcvstr.analysis.stats" in GRAPH["hcvstr.analysis.findings"]   # from . import stats
+    assert "hcvstr.analysis.report" in GRAPH["hcvstr.cli"]                # inside a function
+    assert "hcvstr.protocols" in GRAPH and "hcvstr.studies.runner" in GRAPH
+
+
+def test_no_import_cycle():
+    state: dict[str, int] = {}
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = 1
+        for dep in sorted(GRAPH[node]):
+            if state.get(dep) == 1:
+                cycle = stack[stack.index(dep):] + [dep] if dep in stack else [node, dep]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if dep not in state:
+                visit(dep, stack + [dep])
+        state[node] = 2
+
+    for node in sorted(GRAPH):
+        if node not in state:
+            visit(node, [node])
+
+
+@pytest.mark.parametrize("module", sorted(GRAPH))
+def test_each_module_imports_only_lower_floors(module):
+    level, key = _floor(module)
+    for dep in sorted(GRAPH[module]):
+        dep_level, dep_key = _floor(dep)
+        if dep_key == key and key in ("analysis", "studies"):
+            continue                                # inside one layer package
+        assert dep_level < level, (
+            f"{module} (floor {level}, {key}) imports {dep} (floor {dep_level}, {dep_key}); "
+            "a module imports only lower floors (docs/architecture.md)")
+        assert dep_key not in FORBIDDEN.get(key, ()), f"{module} imports {dep}"
+
+
+def _loaded_after(code: str) -> set[str]:
+    probe = (f"import sys\n{code}\nimport json\n"
+             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                       timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return set(json.loads(r.stdout.strip().splitlines()[-1]))
+
+
+HEAVY = {"statsmodels", "seaborn", "matplotlib", "dask", "distributed"}
+
+
+@pytest.mark.parametrize("code", [
+    "from hcvstr.cli import _parser; _parser()",
+    "from hcvstr.cli import main\n"
+    "import contextlib, io\n"
+    "with contextlib.redirect_stdout(io.StringIO()):\n"
+    "    main(['list']); main(['validate', 'tmaze_reversal'])",
+    "import hcvstr.cohort, hcvstr.dataset, hcvstr.protocol, hcvstr.studies",
+    "import hcvstr.studies.tuning",
+], ids=["help", "list-validate", "run-start", "tuning"])
+def test_light_commands_do_not_import_the_analysis_stack(code):
+    heavy = _loaded_after(code) & HEAVY
+    assert not heavy, f"imported {sorted(heavy)}; import them inside the command that needs them"
+
+
+def test_the_probe_sees_heavy_imports():
+    assert {"statsmodels", "matplotlib"} <= _loaded_after("import hcvstr.analysis")
