@@ -2,12 +2,10 @@
 
 import json
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pandas as pd
 import pytest
+from _shared import DOCS, ROOT, run_hcvstr
 from hcvstr.analysis.findings import load_findings, scorecard
 from hcvstr.analysis.synthetic import make_dataset
 
@@ -23,12 +21,9 @@ from hcvstr.studies.reproduction_tables import (
 )
 from hcvstr.studies.runner import PAPERS, QUICK_SCALE, QUICK_SUBJECTS
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def hcvstr(*args, cwd=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "hcvstr", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)
+    return run_hcvstr(*args, cwd=cwd, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +35,7 @@ def quick(tmp_path_factory):
     return out, r
 
 
+@pytest.mark.slow
 def test_quick_writes_every_output(quick):
     out, r = quick
     assert re.search(r"^total wall time \d+\.\d s$", r.stdout, re.M)
@@ -64,6 +60,7 @@ def test_quick_writes_every_output(quick):
         assert "**Quick run**" in (d / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_scorecards_have_every_finding_and_a_verdict(quick):
     out, _ = quick
     findings = load_findings()
@@ -83,6 +80,7 @@ def test_scorecards_have_every_finding_and_a_verdict(quick):
     assert set(checks["reproduced"]) <= {"yes", "no", "not tested"} and len(checks) == 10
 
 
+@pytest.mark.slow
 def test_doc_tables_from_the_quick_outputs(quick, tmp_path):
     out, _ = quick
     sections = render_sections(out, link_base=tmp_path)
@@ -108,6 +106,7 @@ def test_doc_tables_from_the_quick_outputs(quick, tmp_path):
     assert main(["--reproduction", str(out), "--doc", str(doc)]) == 2
 
 
+@pytest.mark.slow
 def test_existing_outputs_need_force(quick):
     out, _ = quick
     before = (out / "bett2012" / "scorecard.csv").stat().st_mtime_ns
@@ -146,6 +145,10 @@ def test_experiment_verdict_words():
     assert experiment_verdict([yes, no]) == "partly (1 of 2)"
     assert experiment_verdict([no]) == "not reproduced"
     assert experiment_verdict([nt]) == "not tested" and experiment_verdict([]) == "not run"
+
+
+def test_default_paths_are_the_checkouts():
+    assert DEFAULT_DOC == DOCS / "reproduction.md" and DEFAULT_REPRODUCTION == ROOT / "reproduction"
 
 
 @pytest.mark.skipif(not (DEFAULT_REPRODUCTION / "huang2024" / "run.json").is_file(),

@@ -166,8 +166,8 @@ _TESTS = {"welch": "Welch", "paired_t": "paired t", "mixedlm": "mixed model",
 SECTION_KEYS = ("overview", "timing", *[e.key for e in EXPERIMENTS], "table3-paths",
                 "table4-paths")
 
-DEFAULT_DOC = Path(__file__).resolve().parents[1] / "docs" / "reproduction.md"
-DEFAULT_REPRODUCTION = Path(__file__).resolve().parents[1] / "reproduction"
+DEFAULT_DOC = Path(__file__).resolve().parents[2] / "docs" / "reproduction.md"
+DEFAULT_REPRODUCTION = Path(__file__).resolve().parents[2] / "reproduction"
 
 
 # ----------------------------------------------------------------------------------------------
