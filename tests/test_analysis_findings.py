@@ -1,18 +1,17 @@
 """The findings scorecard says yes on data built to agree and no on data built to contradict."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 import tomllib
 from _analysis_data import make_dataset
+from _shared import DOCS, PROTOCOLS
 from hcvstr.analysis import stats
 from hcvstr.analysis.data import normalise_name
 from hcvstr.analysis.findings import FINDINGS_FILE, load_findings, score_findings, scorecard
 
 from hcvstr import ConfigError
 
-PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
 SHIPPED = ("tmaze_sweep_vs_nosweep", "tmaze_reversal", "bett2012_spatial_reversal",
            "bett2012_visual_discrimination", "huang2024_static", "huang2024_dynamic")
 
@@ -163,6 +162,6 @@ def test_bad_findings_files_raise_one_line_errors(tmp_path):
 
 
 def test_docs_list_every_finding():
-    text = (Path(__file__).resolve().parents[1] / "docs" / "analysis.md").read_text()
+    text = (DOCS / "analysis.md").read_text()
     for f in load_findings():
         assert f"| `{f.id}` |" in text, f"docs/analysis.md has no row for {f.id}"

@@ -117,6 +117,7 @@ def test_paired_tost_and_welch_by_hand():
     assert t["p"] < 0.05 and t["ci_level"] == pytest.approx(0.9)
 
 
+@pytest.mark.slow                      # a family-wise error rate over many simulated families
 def test_holm_by_hand_and_family_wise_rate():
     t = stats.holm(pd.DataFrame({"p": [0.01, 0.04, 0.03, np.nan]}))
     assert np.allclose(t["p_holm"][:3], [0.03, 0.06, 0.06]) and np.isnan(t["p_holm"][3])

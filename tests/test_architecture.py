@@ -11,8 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from _shared import ROOT
 
 #: The source folders and the import names they install as (pyproject.toml, package-dir).
 PACKAGES = {"hcvstr": "hcvstr", "analysis": "hcvstr.analysis", "protocols": "hcvstr.protocols"}
@@ -122,31 +121,40 @@ def test_each_module_imports_only_lower_floors(module):
         assert dep_key not in FORBIDDEN.get(key, ()), f"{module} imports {dep}"
 
 
-def _loaded_after(code: str) -> set[str]:
-    probe = (f"import sys\n{code}\nimport json\n"
-             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
-    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
+HEAVY = ("statsmodels", "seaborn", "matplotlib", "dask", "distributed")
+
+#: Steps of the light commands, each run after the ones before it in one process.
+LIGHT = {
+    "help": "from hcvstr.cli import _parser; _parser().format_help()",
+    "list-validate": "from hcvstr.cli import main\n"
+                     "import contextlib, io\n"
+                     "with contextlib.redirect_stdout(io.StringIO()):\n"
+                     "    main(['list']); main(['validate', 'tmaze_reversal'])",
+    "run-start": "import hcvstr.cohort, hcvstr.dataset, hcvstr.protocol, hcvstr.studies",
+    "tuning": "import hcvstr.studies.tuning",
+    "analysis (must be heavy)": "import hcvstr.analysis",
+}
+
+
+@pytest.fixture(scope="module")
+def heavy_after():
+    """The heavy packages loaded after each step of :data:`LIGHT` (one subprocess)."""
+    probe = ["import json, sys", "out = {}"]
+    for name, code in LIGHT.items():
+        probe += [code, f"out[{name!r}] = sorted({{m.split('.')[0] for m in sys.modules}}"
+                        f" & {set(HEAVY)!r})"]
+    probe.append("print(json.dumps(out))")
+    r = subprocess.run([sys.executable, "-c", "\n".join(probe)], capture_output=True,
+                       text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
-    return set(json.loads(r.stdout.strip().splitlines()[-1]))
+    return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-HEAVY = {"statsmodels", "seaborn", "matplotlib", "dask", "distributed"}
+@pytest.mark.parametrize("step", [s for s in LIGHT if "heavy" not in s])
+def test_light_commands_do_not_import_the_analysis_stack(heavy_after, step):
+    assert not heavy_after[step], (f"{step}: imported {heavy_after[step]}; import them inside "
+                                   "the command that needs them")
 
 
-@pytest.mark.parametrize("code", [
-    "from hcvstr.cli import _parser; _parser()",
-    "from hcvstr.cli import main\n"
-    "import contextlib, io\n"
-    "with contextlib.redirect_stdout(io.StringIO()):\n"
-    "    main(['list']); main(['validate', 'tmaze_reversal'])",
-    "import hcvstr.cohort, hcvstr.dataset, hcvstr.protocol, hcvstr.studies",
-    "import hcvstr.studies.tuning",
-], ids=["help", "list-validate", "run-start", "tuning"])
-def test_light_commands_do_not_import_the_analysis_stack(code):
-    heavy = _loaded_after(code) & HEAVY
-    assert not heavy, f"imported {sorted(heavy)}; import them inside the command that needs them"
-
-
-def test_the_probe_sees_heavy_imports():
-    assert {"statsmodels", "matplotlib"} <= _loaded_after("import hcvstr.analysis")
+def test_the_probe_sees_heavy_imports(heavy_after):
+    assert {"statsmodels", "matplotlib"} <= set(heavy_after["analysis (must be heavy)"])

@@ -1,34 +1,15 @@
 """The ``hcvstr`` command line: exit codes, one-line errors, nothing written after a failure."""
 
-import subprocess
 import sys
 
 import pytest
 import xarray as xr
-from test_protocols import BASE
+from _shared import run_hcvstr
 
 from hcvstr.cli import main
 from hcvstr.protocol import shipped_protocols
 
-
-def hcvstr(*args, cwd=None):
-    """Run the command line in a subprocess (`python -m hcvstr`, as the entry point does)."""
-    return subprocess.run([sys.executable, "-m", "hcvstr", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
-
-
-@pytest.fixture
-def mini(tmp_path):
-    path = tmp_path / "mini.toml"
-    path.write_text(BASE)
-    return path
-
-
-@pytest.fixture
-def bad(tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text(BASE.replace('goal = "A"', 'goal = "D"'))
-    return path
+hcvstr = run_hcvstr
 
 
 def test_run_validate_info_exit_0(tmp_path, mini):

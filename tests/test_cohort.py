@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
-from test_protocols import BASE
+from _shared import MINI
 
 import hcvstr.cohort as cohort
 from hcvstr import ConfigError
@@ -17,7 +17,7 @@ from hcvstr.cohort import run_cohort, subject_job
 from hcvstr.dataset import PartStore, combine, read, run_key, write_atomic
 from hcvstr.protocol import load_protocol, parse_protocol
 
-RECORDED = BASE.replace("episodes = 4", "episodes = 12") + "\n[record]\nepisodes = [0, 5, -1]\n"
+RECORDED = MINI.replace("episodes = 4", "episodes = 12") + "\n[record]\nepisodes = [0, 5, -1]\n"
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +62,7 @@ def test_dataset_content_matches_the_contract(protocol):
                              "sweep_cert_thr", "max_steps"}
 
 
+@pytest.mark.slow
 def test_serial_jobs_and_dask_give_identical_datasets(tmp_path, protocol):
     distributed = pytest.importorskip("dask.distributed")
     serial = run_cohort(protocol, tmp_path / "serial.nc", progress=False)
@@ -75,6 +76,7 @@ def test_serial_jobs_and_dask_give_identical_datasets(tmp_path, protocol):
         xr.testing.assert_identical(reference, without_created(read(path)))
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_result(tmp_path, monkeypatch):
     out = tmp_path / "killed.nc"
     parts = tmp_path / "killed.nc.parts"

@@ -6,11 +6,10 @@ import importlib
 from pathlib import Path
 
 import pytest
+from _shared import DOCS
 
 from hcvstr.params import AgentParams, RewardParams
 from hcvstr.rat import PRESETS
-
-DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 @pytest.mark.parametrize("module", ["hcvstr.params", "hcvstr.worlds", "hcvstr.dorsal_striatum",

@@ -14,10 +14,10 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from _shared import ROOT
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("hcvstr", "analysis", "protocols", "pyproject.toml", "README.md")
 
 

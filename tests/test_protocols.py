@@ -2,11 +2,11 @@
 
 import dataclasses
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
+from _shared import DOCS, MINI
 
 from hcvstr import ConfigError
 from hcvstr.cohort import run_cohort
@@ -16,42 +16,7 @@ from hcvstr.protocol import load_protocol, parse_protocol, shipped_protocols
 from hcvstr.task import run_subject
 from hcvstr.worlds import shortest_path_length
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
-
-# Line numbers below refer to this text: keep its lines where they are.
-BASE = '''[protocol]
-name = "mini"
-
-[maze]
-layout = """
-#######
-#A.C.B#
-###.###
-###S###
-#######
-"""
-max_steps = 50
-
-[agent]
-algorithm = "vte-dyna-q"
-alpha = 0.1
-
-[[phases]]
-name = "one"
-episodes = 4
-goal = "A"
-
-[[groups]]
-name = "sham"
-
-[[groups]]
-name = "lesion"
-lesion = { hippocampus = 1.0 }
-
-[cohort]
-subjects = 2
-seed = 7
-'''
+BASE = MINI
 
 AGENT_KEYS = ", ".join(["algorithm"] + [f.name for f in dataclasses.fields(AgentParams)])
 ALGORITHMS = "sarsa, q-learning, dyna-q, vte-dyna-q, vte-no-certainty, no-sweep"

@@ -1,0 +1,59 @@
+"""What several test modules share: the repository's paths, a tiny protocol, the command line.
+
+Fixtures built on these are in ``conftest.py``; synthetic datasets for the analysis tests are in
+``_analysis_data.py``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PROTOCOLS = ROOT / "protocols"
+
+#: A tiny protocol: a 7 × 5 T-maze, two groups (sham, hippocampal lesion) × 2 rats × 4 episodes.
+#: tests/test_protocols.py's expected messages cite its line numbers: keep its lines where
+#: they are.
+MINI = '''[protocol]
+name = "mini"
+
+[maze]
+layout = """
+#######
+#A.C.B#
+###.###
+###S###
+#######
+"""
+max_steps = 50
+
+[agent]
+algorithm = "vte-dyna-q"
+alpha = 0.1
+
+[[phases]]
+name = "one"
+episodes = 4
+goal = "A"
+
+[[groups]]
+name = "sham"
+
+[[groups]]
+name = "lesion"
+lesion = { hippocampus = 1.0 }
+
+[cohort]
+subjects = 2
+seed = 7
+'''
+
+
+
+def run_hcvstr(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
+    """Run the command line in a subprocess (``python -m hcvstr``, as the entry point does)."""
+    return subprocess.run([sys.executable, "-m", "hcvstr", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
