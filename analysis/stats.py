@@ -14,7 +14,40 @@ observations, and the model formula written out. The exact formulas are in ``doc
 * :func:`welch`, :func:`paired`, :func:`tost` — two-sample, paired and equivalence (TOST) tests on
   per-rat values;
 * learning-curve comparisons: :func:`final_path_length`, :func:`episodes_to_criterion`,
-  :func:`compare_groups` (mean ± SD and 95 % CI over rats, Welch tests against a reference group).
+  :func:`compare_groups` (mean ± SD and 95 % CI over rats, Welch tests against a reference group);
+* :func:`format_estimate` — one row as text for a report, with its caveat next to the number.
+
+Degenerate fits are detected here, in one place, so that every table obeys the same rule: a
+number is printed only with an interval that means something.
+
+* **Singular design** (every model): the column-equilibrated design matrix has a condition
+  number above ``1/√ε`` (:data:`MAX_CONDITION`, ≈ 6.7·10⁷), the point at which least squares
+  loses every significant digit. Every term is then *not estimable*.
+* **Mixed model, variance on the boundary**: the REML random-intercept variance is below
+  :data:`BOUNDARY_ICC` of the total variance (numerically zero; the likelihood's maximum lies on
+  the edge of the parameter space, where its curvature, hence the standard errors, are not
+  valid).
+* **Mixed model, huge covariance**: a fixed effect's standard error exceeds
+  :data:`SE_BOUND_FACTOR` times the largest one any random-intercept covariance could give.
+  With ``V_i = σ²_tot((1-ρ)I + ρJ)`` and ``ρ ∈ [0, 1]``, the largest eigenvalue of ``V_i`` is at
+  most ``m_max σ²_tot`` (``m_max`` the most trials of any subject), so
+  ``Var(β̂_j) ≤ m_max σ²_tot [(X'X)⁻¹]_jj``: a bound in units of the data, hence scale-free as a
+  ratio. A non-finite likelihood or standard error counts the same.
+
+  A degenerate mixed model is refitted by **OLS with a cluster-robust covariance** on the same
+  formula (the REML solution at σ²_u = 0 *is* OLS): the Mancl–DeRouen bias-reduced sandwich by
+  subject, as in :func:`logistic_gee`, with t tests on ``n_subjects − p`` df. ``analysis`` then
+  reads ``"cluster-robust OLS (mixed model degenerate)"`` and ``note`` says why.
+* **Logistic GEE, quasi-complete separation**: a linear program (Konis 2007) looks for a
+  direction ``b`` with ``(2y_i − 1) x_i'b ≥ 0`` for every trial and ``> 0`` for some; when one
+  exists the maximum-likelihood odds ratio is infinite, and every term is *not estimable*
+  (estimate, CI, statistic, p NaN; ``note`` names the cells whose trials all have one outcome).
+* **Per-rat tests with no variance** (every rat the same value): the difference is exact but no
+  t interval or p exists; ``ci_low``, ``ci_high``, ``statistic`` and ``p`` are NaN with the
+  reason in ``note`` (TOST keeps its limiting p of 0 or 1 and says so). Repeated-measures ANOVA
+  with no error variance gives NaN F and p.
+
+A result that is not degenerate is computed exactly as before these rules.
 """
 
 from __future__ import annotations
@@ -31,6 +64,7 @@ import pandas as pd
 import statsmodels.api as sm
 import statsmodels.formula.api as smf
 from scipy import stats as sps
+from scipy.optimize import linprog
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from statsmodels.stats.anova import AnovaRM
@@ -60,12 +94,32 @@ __all__ = [
     "final_path_length",
     "shortest_euclidean_path",
     "episodes_to_criterion",
+    "format_estimate",
+    "caveats",
+    "NOT_ESTIMABLE",
+    "BOUNDARY_ICC",
+    "SE_BOUND_FACTOR",
+    "MAX_CONDITION",
 ]
 
 #: Columns of every table this module returns.
 TIDY_COLUMNS = ("analysis", "term", "estimate", "ci_low", "ci_high", "ci_level", "sd",
                 "statistic", "statistic_name", "df", "df_denom", "p", "effect_size",
                 "effect_size_name", "n_subjects", "n_obs", "formula", "note")
+
+
+#: Start of ``note`` when a row's estimate, CI and p are NaN because the model cannot estimate them.
+NOT_ESTIMABLE = "not estimable"
+#: A random-intercept variance below this fraction of the total variance is on the boundary (0).
+BOUNDARY_ICC = 1e-6
+#: A standard error this many times its design-effect bound marks a degenerate covariance.
+SE_BOUND_FACTOR = 10.0
+#: Condition number of the column-equilibrated design above which it is singular (1/√ε).
+MAX_CONDITION = 1 / math.sqrt(np.finfo(float).eps)
+#: Words that start a caveat inside ``note`` (see :func:`caveats`).
+_CAVEAT_WORDS = (NOT_ESTIMABLE, "mixed model degenerate", "refitted", "no variance",
+                 "optimiser warning", "did not converge", "quasi-complete separation",
+                 "the mixed model could not")
 
 
 def tidy(rows: Sequence[Mapping]) -> pd.DataFrame:
@@ -156,7 +210,22 @@ def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                           f"{d[groups].nunique()}: add subjects to the protocol's [cohort], "
                           "e.g. `subjects = 10`")
     model = smf.mixedlm(formula, d, groups=d[groups])
-    res, caught, method = _fit_mixed(model, reml)
+    codes = pd.factorize(d[groups])[0]
+    singular = _singular_design(model.exog, model.exog_names)
+    if singular:
+        return _not_estimable("mixed model", model.exog_names, singular, ci_level=ci_level,
+                              n_subjects=int(d[groups].nunique()), n_obs=int(len(d)),
+                              formula=f"{formula} + (1 | {groups})")
+    try:
+        res, caught, method = _fit_mixed(model, reml)
+    except ValueError as err:
+        return _cluster_robust_ols(model.endog, model.exog, model.exog_names, codes, formula,
+                                   groups, ci_level, why=f"the mixed model could not be fitted "
+                                   f"({str(err).split(' (', 1)[-1].rstrip(')')})")
+    why = _mixed_degenerate(res, model.exog, codes)
+    if why:
+        return _cluster_robust_ols(model.endog, model.exog, model.exog_names, codes, formula,
+                                   groups, ci_level, why=f"mixed model degenerate: {why}")
     note = ("REML" if reml else "ML") + (f"; fitted with {method}" if method else "")
     if not res.converged or any(issubclass(w.category, ConvergenceWarning) for w in caught):
         note += "; optimiser warning (random-intercept variance may be at 0)"
@@ -205,6 +274,133 @@ def _fit_mixed(model, reml: bool):
                      "be degenerate (a condition with a single value)")
 
 
+def _singular_design(exog: np.ndarray, names: Sequence[str]) -> str:
+    """Why the design matrix is singular, or ``""``.
+
+    Columns are scaled to a maximum of 1 first (so the test is blind to units); the design is
+    singular when a column is all zero or the condition number exceeds :data:`MAX_CONDITION`.
+    """
+    x = np.asarray(exog, float)
+    top = np.abs(x).max(axis=0) if x.size else np.zeros(0)
+    zero = [str(names[j]) for j in np.nonzero(top == 0)[0]]
+    if zero:
+        return (f"the design is singular: {', '.join(zero)} is zero on every trial (a "
+                "condition with no trials)")
+    sv = np.linalg.svd(x / top, compute_uv=False)
+    cond = sv[0] / sv[-1] if sv[-1] > 0 else np.inf
+    if not cond <= MAX_CONDITION:
+        return (f"the design is singular (condition number {cond:.2g} > 1/√ε = "
+                f"{MAX_CONDITION:.2g}): a combination of conditions has no trials, or two terms "
+                "are the same")
+    return ""
+
+
+def _mixed_degenerate(res, exog: np.ndarray, codes: np.ndarray) -> str:
+    """Why a fitted random-intercept model is degenerate, or ``""`` (module docstring rules)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        var_u = float(np.asarray(res.cov_re)[0, 0]) if np.size(res.cov_re) else 0.0
+        scale, llf = float(res.scale), float(res.llf)
+        se = np.asarray(res.bse_fe, float)
+    total = max(var_u, 0.0) + scale
+    why = []
+    if var_u < BOUNDARY_ICC * total:
+        why.append(f"random-intercept variance at 0 ({max(var_u, 0) / total:.1g} of the total, "
+                   "on the boundary)")
+    if not np.isfinite(llf):
+        why.append("likelihood not finite")
+    if not np.all(np.isfinite(se) & (se > 0)):
+        why.append("an SE not finite")
+    else:
+        m_max = int(np.bincount(codes).max())
+        x = np.asarray(exog, float)
+        bound = np.sqrt(m_max * total * np.diag(np.linalg.inv(x.T @ x)))
+        worst = float(np.max(se / bound))
+        if worst > SE_BOUND_FACTOR:
+            why.append(f"an SE {worst:.2g} × its design-effect bound")
+    return ", ".join(why)
+
+
+def _cluster_se(x: np.ndarray, resid: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """Bias-reduced (Mancl–DeRouen) cluster-robust covariance of OLS estimates.
+
+    ``A Σ_i X_i' (I − H_ii)⁻¹ r_i r_i' (I − H_ii)⁻ᵀ X_i A`` with ``A = (X'X)⁻¹``, the
+    cluster's block of the hat matrix ``H_ii = X_i A X_i'``; by Woodbury,
+    ``(I − H_ii)⁻¹ r_i = r_i + X_i (X'X − X_i'X_i)⁻¹ X_i' r_i`` (p × p solves only). A cluster
+    that alone determines a direction of β (``X'X − X_i'X_i`` singular) gives NaN.
+    """
+    xtx = x.T @ x
+    a = np.linalg.inv(xtx)
+    meat = np.zeros_like(xtx)
+    for i in range(int(codes.max()) + 1):
+        xi, ri = x[codes == i], resid[codes == i]
+        gi, xxi = xi.T @ ri, xi.T @ xi
+        rest = xtx - xxi
+        top = np.sqrt(np.abs(np.diag(rest)))
+        if np.any(top == 0) or np.linalg.cond(rest / np.outer(top, top)) > MAX_CONDITION:
+            return np.full(xtx.shape, np.nan)
+        si = gi + xxi @ np.linalg.solve(rest, gi)
+        meat += np.outer(si, si)
+    return a @ meat @ a
+
+
+def _cluster_robust_ols(y, exog, names: Sequence[str], codes: np.ndarray, formula: str,
+                        groups: str, ci_level: float, *, why: str) -> pd.DataFrame:
+    """OLS on the same formula with the bias-reduced cluster-robust covariance by subject.
+
+    The refit of a degenerate :func:`mixed_model`; t tests on ``n_subjects − p`` df (as
+    :func:`logistic_gee`); effect size ``estimate / residual SD``.
+    """
+    y, x = np.asarray(y, float), np.asarray(exog, float)
+    n, k = x.shape
+    n_g = int(codes.max()) + 1
+    beta = np.linalg.lstsq(x, y, rcond=None)[0]
+    resid = y - x @ beta
+    sd = math.sqrt(float(resid @ resid) / max(n - k, 1))
+    var = np.diag(_cluster_se(x, resid, codes))
+    # rounding leaves ~√ε of the model-based SE where the cells of a term have no variance
+    tiny = (1e-6 * sd) ** 2 * np.diag(np.linalg.inv(x.T @ x))
+    se = np.where(var > tiny, np.sqrt(np.abs(var)), np.where(np.isnan(var), np.nan, 0.0))
+    df = float(max(n_g - k, 1))
+    note = (f"{why}; refitted as OLS, bias-reduced cluster-robust SE by {groups}, t on "
+            f"n_subjects − p = {df:.0f} df")
+    rows = []
+    for j, name in enumerate(names):
+        est, s = float(beta[j]), float(se[j])
+        if not np.isfinite(s):
+            rows.append(dict(analysis="cluster-robust OLS (mixed model degenerate)", term=name,
+                             ci_level=ci_level, n_subjects=n_g, n_obs=n,
+                             formula=f"{formula}; OLS, clusters = {groups}",
+                             note=f"{NOT_ESTIMABLE}: {why}; and no cluster-robust SE either "
+                                  f"(one {groups} alone determines a term, e.g. a group of one)"))
+            continue
+        if not s > 0:
+            rows.append(dict(analysis="cluster-robust OLS (mixed model degenerate)", term=name,
+                             estimate=est, ci_level=ci_level, n_subjects=n_g, n_obs=n,
+                             formula=f"{formula}; OLS, clusters = {groups}",
+                             note=f"no variance: every trial that determines this term has the "
+                                  f"same value, so the estimate is exact and no interval or p "
+                                  f"exists; {note}"))
+            continue
+        t = est / s
+        lo, hi = _t_interval(est, s, df, ci_level)
+        rows.append(dict(analysis="cluster-robust OLS (mixed model degenerate)", term=name,
+                         estimate=est, ci_low=lo, ci_high=hi, ci_level=ci_level, statistic=t,
+                         statistic_name="t", df=df, p=float(2 * sps.t.sf(abs(t), df)),
+                         effect_size=est / sd if sd > 0 else np.nan,
+                         effect_size_name="d = estimate / residual SD", n_subjects=n_g,
+                         n_obs=n, formula=f"{formula}; OLS, clusters = {groups}", note=note))
+    return tidy(rows)
+
+
+def _not_estimable(analysis: str, names: Sequence[str], why: str, *, ci_level: float,
+                   n_subjects: int, n_obs: int, formula: str) -> pd.DataFrame:
+    """One row per term with estimate, CI, statistic and p NaN and ``note`` saying why."""
+    return tidy([dict(analysis=analysis, term=name, ci_level=ci_level, n_subjects=n_subjects,
+                      n_obs=n_obs, formula=formula, note=f"{NOT_ESTIMABLE}: {why}")
+                 for name in names])
+
+
 def _formula_columns(data: pd.DataFrame, formula: str) -> list[str]:
     """Columns of ``data`` named in ``formula`` (longest names first, whole words)."""
     names = sorted(data.columns.astype(str), key=len, reverse=True)
@@ -244,15 +440,23 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
     n_g = d[groups].nunique()
     model = smf.gee(formula, groups, d, family=sm.families.Binomial(),
                     cov_struct=sm.cov_struct.Exchangeable())
+    gee_formula = (f"logit P({formula.split('~')[0].strip()} = 1) = "
+                   f"{formula.split('~', 1)[1].strip()}; clusters = {groups}")
+    why = _singular_design(model.exog, model.exog_names) or _separation(
+        d, formula, np.asarray(model.exog, float), np.asarray(model.endog, float))
+    if why:
+        return _not_estimable("logistic GEE", model.exog_names, why, ci_level=ci_level,
+                              n_subjects=int(n_g), n_obs=int(len(d)), formula=gee_formula)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = model.fit(cov_type="bias_reduced")
     note = "GEE, exchangeable, bias-reduced sandwich SE"
     if any("converge" in str(w.message).lower() for w in caught):
         note += "; did not converge"
-    if not np.all(np.isfinite(res.bse)) or np.any(np.abs(res.params) > 15):
-        note += ("; quasi-complete separation (a condition with all trials correct or all "
-                 "wrong): the log odds ratio is not estimable")
+    if not np.all(np.isfinite(res.bse)):
+        return _not_estimable("logistic GEE", model.exog_names, "no finite sandwich standard "
+                              f"error ({note.split('; ', 1)[-1]})", ci_level=ci_level,
+                              n_subjects=int(n_g), n_obs=int(len(d)), formula=gee_formula)
     df = float(max(n_g - len(res.params), 1))
     rows = []
     for name in model.exog_names:
@@ -264,10 +468,42 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                          p=float(2 * sps.t.sf(abs(t), df)) if np.isfinite(t) else np.nan,
                          effect_size=math.exp(est) if abs(est) < 700 else np.inf,
                          effect_size_name="odds ratio", n_subjects=int(n_g), n_obs=int(len(d)),
-                         formula=f"logit P({formula.split('~')[0].strip()} = 1) = "
-                                 f"{formula.split('~', 1)[1].strip()}; clusters = {groups}",
-                         note=note))
+                         formula=gee_formula, note=note))
     return tidy(rows)
+
+
+def _separation(d: pd.DataFrame, formula: str, x: np.ndarray, y: np.ndarray) -> str:
+    """Why a logistic model on ``(x, y)`` has no finite maximum-likelihood estimate, or ``""``.
+
+    (Quasi-)complete separation exists when some ``b ≠ 0`` has ``s_i x_i'b ≥ 0`` for every
+    trial, ``s_i = 2 y_i − 1``, with at least one strict inequality (Albert & Anderson 1984);
+    the linear program of Konis (2007) maximises ``Σ_i s_i x_i'b`` under those constraints and
+    ``|b_j| ≤ 1`` on the column-equilibrated design (distinct rows only). The trials with a
+    positive margin are the ones the direction predicts perfectly; their cells are named.
+    """
+    s = 2 * (y > 0.5) - 1.0
+    top = np.abs(x).max(axis=0)
+    a = s[:, None] * (x / np.where(top > 0, top, 1.0))
+    rows, inverse = np.unique(a, axis=0, return_inverse=True)
+    res = linprog(-rows.sum(axis=0), A_ub=-rows, b_ub=np.zeros(len(rows)),
+                  bounds=[(-1, 1)] * x.shape[1], method="highs")
+    if res.status != 0 or -res.fun <= 1e-7 * len(rows):
+        return ""
+    margin = (rows @ res.x)[np.ravel(inverse)]
+    hit = margin > 1e-9
+    outcome = formula.split("~")[0].strip()
+    rhs = [c for c in _formula_columns(d, formula.split("~", 1)[1])]
+    cells = []
+    for key, part in d[hit].groupby(rhs, sort=True) if rhs else [((), d[hit])]:
+        key = key if isinstance(key, tuple) else (key,)
+        where = ", ".join(f"{c} = {v}" for c, v in zip(rhs, key, strict=True))
+        values = sorted(set(part[outcome].astype(int)))
+        what = f"{outcome} = {values[0]}" if len(values) == 1 else f"{outcome} predicted"
+        cells.append(f"all {len(part)} trials {what}" + (f" where {where}" if where else ""))
+    shown = "; ".join(cells[:3]) + ("; …" if len(cells) > 3 else "")
+    return (f"quasi-complete separation ({shown}): the odds ratio is infinite, so no log odds "
+            "ratio, interval or p exists; compare per-rat proportions instead (e.g. stats.welch "
+            "or stats.paired on stats.per_rat)")
 
 
 def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
@@ -314,6 +550,17 @@ def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
     rows = []
     for term, r in res.anova_table.iterrows():
         f, df1, df2 = float(r["F Value"]), float(r["Num DF"]), float(r["Den DF"])
+        if not (np.isfinite(f) and df2 / (f * df1 + df2) >= math.sqrt(np.finfo(float).eps)):
+            rows.append(dict(analysis="repeated-measures ANOVA", term=str(term),
+                             statistic_name="F", df=df1, df_denom=df2,
+                             effect_size_name="partial eta^2", n_subjects=int(len(keep)),
+                             n_obs=int(len(cells)),
+                             formula=(f"{depvar} ~ {' * '.join(within)} + "
+                                      f"Error({subject}/({' * '.join(within)})); subject means"),
+                             note=f"{NOT_ESTIMABLE}: no error variance (every rat's "
+                                  f"{depvar} differs between the cells by the same amount, "
+                                  "or not at all), so F and p do not exist"))
+            continue
         rows.append(dict(analysis="repeated-measures ANOVA", term=str(term), statistic=f,
                          statistic_name="F", df=df1, df_denom=df2, p=float(r["Pr > F"]),
                          effect_size=f * df1 / (f * df1 + df2), effect_size_name="partial eta^2",
@@ -340,6 +587,98 @@ def holm(table: pd.DataFrame, *, p: str = "p", alpha: float = 0.05) -> pd.DataFr
     return out
 
 
+def caveats(note: object) -> str:
+    """What a reader must see next to a row's number: ``note`` from its first caveat on.
+
+    A caveat starts with one of the words the functions here write for a degenerate or doubtful
+    fit (``"not estimable"``, ``"mixed model degenerate"``, ``"no variance"``,
+    ``"optimiser warning"``, ``"did not converge"``, …); ``""`` when there is none.
+    """
+    parts = [p.strip() for p in str(note if isinstance(note, str) else "").split("; ")]
+    for i, part in enumerate(parts):
+        if part.lower().startswith(_CAVEAT_WORDS):
+            return "; ".join(parts[i:])
+    return ""
+
+
+def _get(row, key: str, default=np.nan):
+    if isinstance(row, Mapping) or hasattr(row, "get"):
+        v = row.get(key, default)
+    else:
+        v = getattr(row, key, default)
+    return default if v is None else v
+
+
+def _num(v, digits: int) -> str:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return "–"
+    return f"{v:.{digits}g}".replace("inf", "∞") if np.isfinite(v) else "–"
+
+
+def format_estimate(row, *, digits: int = 3) -> str:
+    """One tidy row as report text, with its caveat next to the number.
+
+    ``"13.1 [95 % CI 11.8, 14.4], t(16) = 47.2, p < 0.001"``; odds ratios for the logistic GEE
+    (``"OR 0.232 [95 % CI 0.212, 0.254], t(18) = -34.4, p < 0.001"``); F for ANOVA rows. A row
+    whose estimate could not be made reads ``"not estimable: <reason>"``, and every other caveat
+    of :func:`caveats` follows the number after an em dash, so that no number is shown without
+    the reason to doubt it.
+
+    Parameters
+    ----------
+    row : mapping, pandas.Series or namedtuple
+        One row of a table of this module (``DataFrame.itertuples()`` rows work too).
+    digits : int, default=3
+        Significant digits.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> format_estimate(dict(analysis="Welch t test", estimate=1.5, ci_low=0.5, ci_high=2.5,
+    ...                      ci_level=0.95, statistic=3.2, statistic_name="t", df=17.6,
+    ...                      p=0.005, note=""))
+    '1.5 [95 % CI 0.5, 2.5], t(17.6) = 3.2, p = 0.005'
+    """
+    note = str(_get(row, "note", "") or "")
+    caveat = caveats(note)
+    est, p = _get(row, "estimate"), _get(row, "p")
+    stat_name = str(_get(row, "statistic_name", "") or "")
+    finite = lambda v: isinstance(v, (int, float, np.number)) and np.isfinite(v)  # noqa: E731
+    if not finite(est) and not finite(_get(row, "statistic")) and not finite(p):
+        return caveat or note or "not estimable"
+    parts = []
+    level = _get(row, "ci_level")
+    level = f"{float(level):.0%} CI ".replace("%", " %") if finite(level) else "CI "
+    lo, hi = _get(row, "ci_low"), _get(row, "ci_high")
+    if finite(est):
+        odds = str(_get(row, "effect_size_name", "")) == "odds ratio"
+        if odds:
+            text = f"OR {_num(math.exp(est) if abs(est) < 700 else np.inf, digits)}"
+            if finite(lo) and finite(hi):
+                text += (f" [{level}{_num(math.exp(min(lo, 700)), digits)}, "
+                         f"{_num(math.exp(min(hi, 700)), digits)}]")
+        else:
+            text = _num(est, digits)
+            if finite(lo) and finite(hi):
+                text += f" [{level}{_num(lo, digits)}, {_num(hi, digits)}]"
+        parts.append(text)
+    stat = _get(row, "statistic")
+    if finite(stat) and stat_name:
+        df, df2 = _get(row, "df"), _get(row, "df_denom")
+        dfs = ", ".join(_num(v, 4) for v in (df, df2) if finite(v))
+        parts.append(f"{stat_name}({dfs}) = {_num(stat, digits)}" if dfs
+                     else f"{stat_name} = {_num(stat, digits)}")
+    if finite(p):
+        parts.append("p < 0.001" if p < 0.001 else f"p = {p:.3f}")
+    text = ", ".join(parts)
+    return f"{text} — {caveat}" if caveat else text
+
+
 # ----------------------------------------------------------------------------------------------
 # Tests on per-rat values
 # ----------------------------------------------------------------------------------------------
@@ -363,13 +702,18 @@ def welch(x, y, *, term: str = "x - y", ci_level: float = 0.95) -> pd.DataFrame:
     est, se = x.mean() - y.mean(), math.sqrt(vx + vy)
     df = (vx + vy) ** 2 / (vx ** 2 / (len(x) - 1) + vy ** 2 / (len(y) - 1)) if se > 0 else np.nan
     t = est / se if se > 0 else np.nan
-    lo, hi = _t_interval(est, se, df, ci_level) if se > 0 else (est, est)
+    lo, hi = _t_interval(est, se, df, ci_level) if se > 0 else (np.nan, np.nan)
     return tidy([dict(analysis="Welch t test", term=term, estimate=est, ci_low=lo, ci_high=hi,
                       ci_level=ci_level, statistic=t, statistic_name="t", df=df,
                       p=float(2 * sps.t.sf(abs(t), df)) if np.isfinite(t) else np.nan,
                       effect_size=_hedges_g(x, y), effect_size_name="Hedges g",
                       n_subjects=len(x) + len(y), n_obs=len(x) + len(y),
-                      formula="mean(x) - mean(y); Welch–Satterthwaite df")])
+                      formula="mean(x) - mean(y); Welch–Satterthwaite df",
+                      note="" if se > 0 else _NO_VARIANCE.format(who="rat in each group"))])
+
+
+_NO_VARIANCE = ("no variance: every {who} has the same value, so the difference is exact and no "
+                "t interval or p exists")
 
 
 def _hedges_g(x: np.ndarray, y: np.ndarray) -> float:
@@ -393,12 +737,13 @@ def paired(x, y, *, term: str = "x - y", ci_level: float = 0.95) -> pd.DataFrame
     est, sd = d.mean(), d.std(ddof=1)
     se, df = sd / math.sqrt(len(d)), len(d) - 1.0
     t = est / se if se > 0 else np.nan
-    lo, hi = _t_interval(est, se, df, ci_level) if se > 0 else (est, est)
+    lo, hi = _t_interval(est, se, df, ci_level) if se > 0 else (np.nan, np.nan)
     return tidy([dict(analysis="paired t test", term=term, estimate=est, ci_low=lo, ci_high=hi,
                       ci_level=ci_level, sd=sd, statistic=t, statistic_name="t", df=df,
                       p=float(2 * sps.t.sf(abs(t), df)) if np.isfinite(t) else np.nan,
                       effect_size=est / sd if sd > 0 else np.nan, effect_size_name="Cohen d_z",
-                      n_subjects=len(d), n_obs=2 * len(d), formula="mean(x - y) over rats")])
+                      n_subjects=len(d), n_obs=2 * len(d), formula="mean(x - y) over rats",
+                      note="" if se > 0 else _NO_VARIANCE.format(who="rat's difference x − y"))])
 
 
 def tost(x, y, margin: float, *, paired_samples: bool = False, term: str = "x - y",
@@ -417,7 +762,8 @@ def tost(x, y, margin: float, *, paired_samples: bool = False, term: str = "x - 
         base = paired(x, y, term=term, ci_level=level)
         d = np.asarray(x, float) - np.asarray(y, float)
         d = d[np.isfinite(d)]
-        if np.std(d) == 0:
+        exact = np.std(d) == 0
+        if exact:
             p_val, t, df = (0.0 if abs(d.mean()) < margin else 1.0), np.nan, len(d) - 1.0
         else:
             p_val, lower, upper = ttost_paired(d, np.zeros_like(d), -margin, margin)
@@ -425,7 +771,8 @@ def tost(x, y, margin: float, *, paired_samples: bool = False, term: str = "x - 
     else:
         base = welch(x, y, term=term, ci_level=level)
         xc, yc = _clean(x), _clean(y)
-        if xc.std() == 0 and yc.std() == 0:
+        exact = xc.std() == 0 and yc.std() == 0
+        if exact:
             p_val, t, df = (0.0 if abs(xc.mean() - yc.mean()) < margin else 1.0), np.nan, np.nan
         else:
             p_val, lower, upper = ttost_ind(xc, yc, -margin, margin, usevar="unequal")
@@ -435,6 +782,10 @@ def tost(x, y, margin: float, *, paired_samples: bool = False, term: str = "x - 
     out["statistic"], out["df"], out["p"] = float(t), float(df), float(p_val)
     out["formula"] = f"-{margin:g} < {base['formula'].iloc[0].split(';')[0]} < {margin:g}"
     out["note"] = f"margin ±{margin:g}; interval at {level:.0%}"
+    if exact:
+        out["note"] += ("; no variance: every rat has the same difference, so it is exact (no "
+                        "interval) and p is the TOST's limit as the variance goes to 0 (0 inside "
+                        "the margin, 1 outside)")
     return out
 
 
@@ -464,10 +815,13 @@ def describe(rats: pd.DataFrame, value: str, *, by: str = "group",
         n = len(v)
         m = float(v.mean()) if n else np.nan
         sd = float(v.std(ddof=1)) if n > 1 else np.nan
-        lo, hi = _t_interval(m, sd / math.sqrt(n), n - 1, ci_level) if n > 1 else (np.nan, np.nan)
+        ok = n > 1 and sd > 0
+        lo, hi = _t_interval(m, sd / math.sqrt(n), n - 1, ci_level) if ok else (np.nan, np.nan)
         rows.append(dict(analysis="describe", term=f"{value} [{g}]", estimate=m, ci_low=lo,
                          ci_high=hi, ci_level=ci_level, sd=sd, n_subjects=n, n_obs=n,
-                         formula=f"mean ± SD over rats of {value}; t interval"))
+                         formula=f"mean ± SD over rats of {value}; t interval",
+                         note=("no variance: every rat has the same value, so no t interval "
+                               "exists" if n > 1 and sd == 0 else "")))
     return tidy(rows)
 
 
@@ -532,7 +886,8 @@ def final_path_length(trials: pd.DataFrame, *, by: str = "group", last_fraction:
         out = compare_groups(rats, "path_length", by=by, reference=reference)
     except MissingData:
         out = describe(rats, "path_length", by=by)
-    out["note"] = f"episodes {first}–{trials['episode'].max()} (last {last_fraction:.0%})"
+    window = f"episodes {first}–{trials['episode'].max()} (last {last_fraction:.0%})"
+    out["note"] = [f"{window}; {n}" if n else window for n in out["note"].fillna("").astype(str)]
     return out
 
 
