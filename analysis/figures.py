@@ -8,12 +8,23 @@ spines, TrueType fonts in PDF, colour-blind palette); :func:`save_figure` writes
 
 A function whose data are missing raises :class:`analysis.data.MissingData` naming what to add to
 the protocol.
+
+What a journal asks of them, everywhere: bands and error bars are **bootstrap percentile
+intervals of the mean over rats** (a mean of values in a range stays in that range, so a band of
+proportions stays in [0, 1] and one of path lengths or counts above 0); legends sit outside the
+data area; accuracy plots carry the chance line (1 / number of choices of each trial); serial
+reversals mark every rat's own goal switches (a rug of thin ticks, one row per rat); the x axis
+counts **trials** on choice tasks (rat tasks: at least two places to choose from) and
+**episodes** in single-goal navigation mazes (:func:`time_unit`); rats are named ``"<group>
+<index in group>"`` in every figure (:func:`rat_name`); multi-panel figures get panel letters
+(:func:`panel_letters`); and the print style is applied to axes passed in (:func:`style_axes`).
 """
 
 from __future__ import annotations
 
 # basic
 import contextlib
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -23,6 +34,7 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 import xarray as xr
+from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
@@ -47,6 +59,11 @@ __all__ = [
     "theta_sweep",
     "zidphi_distribution",
     "gallery",
+    "bootstrap_band",
+    "time_unit",
+    "rat_name",
+    "panel_letters",
+    "style_axes",
 ]
 
 #: The shared print style (rcParams).
@@ -74,6 +91,8 @@ PRINT_STYLE = {
 SINGLE = (3.4, 2.4)
 #: Double-column figure size (inches).
 DOUBLE = (7.0, 2.8)
+#: Single-plot figure with its legend outside, on the right (inches).
+SINGLE_WIDE = (4.6, 2.4)
 
 #: Axis labels of trial-table columns.
 LABELS = {
@@ -91,11 +110,116 @@ LABELS = {
 }
 
 
+#: Bootstrap resamples of the rats for every band and error bar.
+N_BOOT = 2000
+#: Seed of the bootstrap when no generator is passed (figures are reproducible).
+BOOT_SEED = 0
+#: Place letters are drawn above every path, sweep branch and marker.
+PLACE_ZORDER = 10
+#: Legend placement outside the data area (right of the axes).
+_OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+
+
 @contextlib.contextmanager
 def print_style() -> Iterator[None]:
     """Context in which :data:`PRINT_STYLE` applies (restored on exit)."""
     with mpl.rc_context(PRINT_STYLE):
         yield
+
+
+def style_axes(ax: Axes) -> Axes:
+    """Apply :data:`PRINT_STYLE` to an existing Axes (one made outside :func:`print_style`).
+
+    Axes read the style when they are made; axes a user passes in get the spines, line widths
+    and font sizes here.
+    """
+    st = PRINT_STYLE
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(st[f"axes.spines.{side}"])
+    for sp in ax.spines.values():
+        sp.set_linewidth(st["axes.linewidth"])
+    ax.tick_params(axis="x", labelsize=st["xtick.labelsize"], width=st["xtick.major.width"])
+    ax.tick_params(axis="y", labelsize=st["ytick.labelsize"], width=st["ytick.major.width"])
+    ax.xaxis.label.set_fontsize(st["axes.labelsize"])
+    ax.yaxis.label.set_fontsize(st["axes.labelsize"])
+    ax.title.set_fontsize(st["axes.titlesize"])
+    return ax
+
+
+def _legend(ax: Axes, **kw):
+    """A legend outside the data area (right of the axes), in the print style."""
+    kw = {**_OUTSIDE, "fontsize": PRINT_STYLE["legend.fontsize"],
+          "frameon": PRINT_STYLE["legend.frameon"], **kw}
+    return ax.legend(**kw)
+
+
+def panel_letters(axes: Sequence[Axes], *, start: str = "a") -> list:
+    """Bold panel letters (a, b, …) at the top left of each Axes, outside the data area."""
+    out = []
+    for i, a in enumerate(axes):
+        out.append(a.text(-0.02, 1.02, chr(ord(start) + i), transform=a.transAxes,
+                          ha="right", va="bottom", fontsize=9, weight="bold",
+                          gid="panel-letter"))
+    return out
+
+
+def time_unit(trials: pd.DataFrame) -> str:
+    """``"trial"`` on choice tasks (rat tasks), ``"episode"`` in single-goal navigation mazes.
+
+    A task whose trials choose between at least two places (``n_choices ≥ 2`` in the trial
+    table: the T-maze, the plus maze of Bett et al.) is a rat task, counted in trials; a maze
+    with a single goal (the robot mazes of Huang et al. 2024) is counted in episodes.
+    """
+    if "n_choices" in trials and pd.to_numeric(trials["n_choices"], errors="coerce").max() >= 2:
+        return "trial"
+    return "episode"
+
+
+def rat_name(group: object, index: object) -> str:
+    """How every figure names a rat: ``"<group> <index in its group>"``, e.g. ``"sham 3"``."""
+    return f"{group} {int(index)}"
+
+
+def bootstrap_band(values: np.ndarray, *, level: float = 0.95, n_boot: int = N_BOOT,
+                   rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    """Mean over rats and its bootstrap percentile interval, per row.
+
+    Parameters
+    ----------
+    values : array (n_points, n_rats)
+        One column per rat (NaN = missing).
+    level : float, default=0.95
+        Coverage.
+    n_boot : int, default=N_BOOT
+        Resamples of the rats (with replacement).
+    rng : numpy.random.Generator, optional
+        Default: ``default_rng(BOOT_SEED)``.
+
+    Returns
+    -------
+    (mean, low, high)
+        Each of length ``n_points``. Every resampled mean lies within the rats' own range, so
+        the band stays inside the measure's possible range (a proportion in [0, 1]).
+    """
+    rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
+    v = np.asarray(values, float)
+    if v.ndim == 1:
+        v = v[:, None]
+    n_pts, n = v.shape
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(v, axis=1)
+        if n < 2:
+            return mean, mean.copy(), mean.copy()
+        idx = rng.integers(0, n, size=(n_boot, n))
+        lo, hi = np.empty(n_pts), np.empty(n_pts)
+        q = [50 * (1 - level), 50 * (1 + level)]
+        for a in range(0, n_pts, 256):
+            chunk = v[a:a + 256][:, idx]               # (pts, n_boot, n)
+            means = np.nanmean(chunk, axis=2)
+            lo[a:a + 256], hi[a:a + 256] = np.nanpercentile(means, q, axis=1)
+    return mean, lo, hi
 
 
 def palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
@@ -107,7 +231,10 @@ def palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
 def _new(ax, fig, figsize, ncols: int = 1):
     """``(fig, ax)``: the given ones, or a new Agg-safe figure with ``ncols`` axes."""
     if ax is not None:
-        first = ax[0] if isinstance(ax, (list, tuple, np.ndarray)) else ax
+        many = isinstance(ax, (list, tuple, np.ndarray))
+        first = ax[0] if many else ax
+        for a in (np.ravel(ax) if many else [ax]):
+            style_axes(a)
         return (fig or first.figure), ax
     fig = fig or Figure(figsize=figsize, layout="constrained")
     axes = fig.subplots(1, ncols) if ncols > 1 else fig.subplots()
@@ -153,7 +280,11 @@ def _t_band(v: pd.Series) -> pd.Series:
 
 
 def _phases_and_switches(ax: Axes, trials: pd.DataFrame, *, names: bool = True) -> None:
-    """Shade every other phase, name the phases, and mark goal switches."""
+    """Shade every other phase, name the phases, and mark goal switches shared by most rats.
+
+    Each rat's own switches (serial reversals, where every rat switches when it meets the
+    criterion) are :func:`_switch_rug`.
+    """
     spans = trials.groupby("phase", sort=False)["episode"].agg(["min", "max"]).sort_values("min")
     for i, (name, r) in enumerate(spans.iterrows()):
         if i % 2 == 1:
@@ -166,29 +297,94 @@ def _phases_and_switches(ax: Axes, trials: pd.DataFrame, *, names: bool = True) 
             ax.axvline(e - 0.5, color="0.3", ls="--", lw=0.7, zorder=1)
 
 
+#: Share of the axes' height kept free at the bottom for the rug of per-rat switches.
+RUG = 0.12
+
+
+def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
+                by: str = "group") -> None:
+    """Each rat's own goal switches as thin ticks, one row per rat, in a strip at the bottom.
+
+    Drawn after the data: the y range is extended so that the strip (:data:`RUG` of the axes)
+    lies below every data point. Switches shared by most rats (dashed lines) are left out.
+    """
+    if "block" not in trials:
+        return
+    shared = goal_switch_episodes(trials)
+    df = trials.sort_values(["subject", "episode"])
+    changed = (df["block"] != df.groupby("subject")["block"].shift()) & (df["block"] > 0)
+    own = df[changed & ~df["episode"].isin(shared)]
+    if own.empty:
+        return
+    order = {g: i for i, g in enumerate(dict.fromkeys(trials[by]))}
+    group_of = df.groupby("subject", sort=False)[by].first()
+    rats = sorted(group_of.index, key=lambda r: (order[group_of[r]], r))
+    row = {r: i for i, r in enumerate(rats)}
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo - RUG / (1 - RUG) * (hi - lo), hi)
+    h = (RUG - 0.01) / max(len(rats), 1)
+    colours = colours or {}
+    first = True
+    for subject, part in own.groupby("subject", sort=False):
+        k = row[subject]
+        c = colours.get(part[by].iloc[0], "0.3")
+        ax.vlines(part["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
+                  color=c, lw=0.6, transform=ax.get_xaxis_transform(), zorder=1.5,
+                  gid="switch-rug", label="goal switch (one row per rat)" if first else None)
+        first = False
+
+
 def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,
-           colours: dict) -> None:
+           colours: dict, rng: np.random.Generator | None = None) -> None:
+    """Mean over rats with its bootstrap percentile band (:func:`bootstrap_band`)."""
     df = trials[["subject", by, "episode", measure]].copy()
     df[measure] = df[measure].astype(float)
     if window > 1:
         df[measure] = (df.sort_values("episode").groupby("subject")[measure]
                        .transform(lambda v: v.rolling(window, min_periods=1).mean()))
-    agg = df.groupby([by, "episode"], sort=False)[measure].apply(_t_band).unstack()
+    rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
     for g in dict.fromkeys(df[by]):
-        a = agg.loc[g].sort_index()
-        n = df.loc[df[by] == g, "subject"].nunique()
-        ax.plot(a.index, a["mean"], color=colours[g], label=f"{g} (n = {n})")
-        ax.fill_between(a.index, a["lo"].astype(float), a["hi"].astype(float),
-                        color=colours[g], alpha=0.25, lw=0)
-    ax.set_xlabel("episode")
+        wide = df[df[by] == g].pivot_table(index="episode", columns="subject", values=measure,
+                                           aggfunc="mean", dropna=False).sort_index()
+        mean, lo, hi = bootstrap_band(wide.to_numpy(), rng=rng)
+        n = wide.shape[1]
+        ax.plot(wide.index, mean, color=colours[g], label=f"{g} (n = {n})", zorder=3)
+        ax.fill_between(wide.index, lo, hi, color=colours[g], alpha=0.25, lw=0, zorder=2)
+    ax.set_xlabel(time_unit(trials))
     ax.set_ylabel(_label(measure))
     ax.margins(x=0)
 
 
+def _chance(ax: Axes, trials: pd.DataFrame, chance: float | bool | None) -> None:
+    """The chance line of an accuracy plot: ``1 / n_choices`` of each trial (or ``chance``)."""
+    if chance is False:
+        return
+    if chance is None or chance is True:
+        if "n_choices" not in trials:
+            return
+        level = 1.0 / trials.groupby("episode")["n_choices"].mean().sort_index()
+        level = level[np.isfinite(level) & (level < 1)]
+        if level.empty:
+            return
+        if level.nunique() == 1:
+            ax.axhline(float(level.iloc[0]), color="0.25", ls=":", lw=0.9, zorder=1.8,
+                       gid="chance", label=f"chance (1/{1 / level.iloc[0]:.0f})")
+        else:
+            ax.step(level.index, level.to_numpy(), where="mid", color="0.25", ls=":", lw=0.9,
+                    zorder=1.8, gid="chance", label="chance (1 / choices)")
+    else:
+        ax.axhline(float(chance), color="0.25", ls=":", lw=0.9, zorder=1.8, gid="chance",
+                   label=f"chance ({float(chance):.2g})")
+
+
 def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: str = "group",
-                    window: int = 1, ax: Axes | None = None, fig: Figure | None = None
-                    ) -> tuple[Figure, Axes]:
-    """Learning curves: mean over rats with a 95 % CI band, one line per group; phases shaded.
+                    window: int = 1, chance: float | bool | None = None,
+                    rng: np.random.Generator | None = None, ax: Axes | None = None,
+                    fig: Figure | None = None) -> tuple[Figure, Axes]:
+    """Learning curves: mean over rats with a 95 % bootstrap band, one line per group.
+
+    Phases shaded, goal switches marked (each rat's own in serial reversals), the legend outside
+    the data area, the x axis in trials or episodes (:func:`time_unit`).
 
     Parameters
     ----------
@@ -200,27 +396,39 @@ def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: s
         One line per value (``"group"`` or ``"algorithm"``).
     window : int, default=1
         Moving average over this many episodes within each rat before averaging over rats.
+    chance : float or bool, optional
+        The chance line of ``measure="correct"``: default ``1 / n_choices`` of each trial (from
+        the dataset's places or the phase's choices); a number sets it, False omits it.
+    rng : numpy.random.Generator, optional
+        For the bootstrap (default: seeded, reproducible).
     ax, fig : optional
-        Draw into these.
+        Draw into these (the print style is applied to ``ax``).
 
     Returns
     -------
     (Figure, Axes)
     """
     with print_style():
-        fig, ax = _new(ax, fig, SINGLE)
+        fig, ax = _new(ax, fig, SINGLE_WIDE)
+        colours = palette(trials[by])
         _phases_and_switches(ax, trials)
-        _curve(ax, trials, measure, by, window, palette(trials[by]))
-        ax.legend(loc="upper right")
+        _curve(ax, trials, measure, by, window, colours, rng)
+        if measure == "correct":
+            _chance(ax, trials, chance)
+            ax.set_ylim(-0.02, 1.02)
+        _switch_rug(ax, trials, colours=colours, by=by)
+        _legend(ax)
     return fig, ax
 
 
 def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
-                    ax: Sequence[Axes] | None = None, fig: Figure | None = None
-                    ) -> tuple[Figure, Sequence[Axes]]:
+                    rng: np.random.Generator | None = None,
+                    ax: Sequence[Axes] | None = None, fig: Figure | None = None,
+                    letters: bool | None = None) -> tuple[Figure, Sequence[Axes]]:
     """Sweep depth (top) and decision certainty (bottom) per episode, goal switches marked.
 
-    The style of Huang et al. (2024) Figures 12 and 16–17: mean over rats with a 95 % CI band.
+    The style of Huang et al. (2024) Figures 12 and 16–17: mean over rats with a 95 % bootstrap
+    band.
 
     Parameters
     ----------
@@ -230,9 +438,13 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
         One line per value.
     window : int, default=1
         Moving average within each rat.
+    rng : numpy.random.Generator, optional
+        For the bootstrap.
     ax : pair of Axes, optional
         Draw into these (depth, certainty).
     fig : Figure, optional
+    letters : bool, optional
+        Panel letters a, b (default: when this function makes the figure).
 
     Returns
     -------
@@ -249,20 +461,27 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
         raise MissingData("no subject swept or had a certainty signal: give a group an "
                           "algorithm with sweeps, e.g. `agent = { algorithm = \"vte-dyna-q\" }`")
     with print_style():
+        made = ax is None
         if ax is None:
-            fig = fig or Figure(figsize=(SINGLE[0], 3.6), layout="constrained")
+            fig = fig or Figure(figsize=(SINGLE[0] + 0.9, 3.6), layout="constrained")
             ax = fig.subplots(2, 1, sharex=True)
         else:
             fig = fig or ax[0].figure
+            for a in ax:
+                style_axes(a)
         colours = palette(trials[by])
+        rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
         for a, m in zip(ax, ("sweep_depth_mean", "certainty_mean"), strict=True):
             _phases_and_switches(a, trials, names=a is ax[0])
             if m in have:
-                _curve(a, trials, m, by, window, colours)
+                _curve(a, trials, m, by, window, colours, rng)
             else:
                 a.text(0.5, 0.5, "not recorded", transform=a.transAxes, ha="center")
+            _switch_rug(a, trials, colours=colours, by=by)
         ax[0].set_xlabel("")
-        ax[0].legend(loc="upper right")
+        _legend(ax[0])
+        if made if letters is None else letters:
+            panel_letters(ax)
     return fig, ax
 
 
@@ -273,7 +492,7 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
                  by: str = "group", order: Sequence[str] | None = None, ax: Axes | None = None,
                  fig: Figure | None = None) -> tuple[Figure, Axes]:
-    """VTE by group × trial type: bars of the mean over rats (95 % CI), each rat a point.
+    """VTE by group × trial type: bars of the mean over rats (95 % bootstrap CI), rats as points.
 
     Parameters
     ----------
@@ -313,17 +532,18 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                      sorted(levels, key=str))
     groups = list(dict.fromkeys(trials[by]))
     with print_style():
-        fig, ax = _new(ax, fig, SINGLE)
+        fig, ax = _new(ax, fig, SINGLE_WIDE)
         colours = sns.color_palette("Greys", len(order) + 1)[1:]
         sns.barplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                    errorbar=_t_ci, palette=colours, edgecolor="0.2", linewidth=0.6,
-                    err_kws={"linewidth": 0.9, "color": "0.1"}, capsize=0.15, ax=ax)
+                    errorbar=("ci", 95), n_boot=N_BOOT, seed=BOOT_SEED, palette=colours,
+                    edgecolor="0.2", linewidth=0.6, err_kws={"linewidth": 0.9, "color": "0.1"},
+                    capsize=0.15, ax=ax)
         sns.stripplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
                       dodge=True, jitter=0.12, size=3, palette={k: "0.1" for k in order},
                       alpha=0.75, legend=False, ax=ax)
         ax.set_xlabel("")
         ax.set_ylabel(_label(measure))
-        ax.legend(title=trial_type.replace("_", " "), loc="upper right")
+        _legend(ax, title=trial_type.replace("_", " "))
     return fig, ax
 
 
@@ -335,13 +555,16 @@ def zidphi_distribution(trials: pd.DataFrame, *, by: str = "group",
     if df.empty:
         raise MissingData(f"no zIdPhi: {HINT_RECORD}")
     with print_style():
-        fig, ax = _new(ax, fig, SINGLE)
+        fig, ax = _new(ax, fig, SINGLE_WIDE)
         sns.histplot(data=df, x="zidphi", hue=by, palette=palette(trials[by]), element="step",
                      stat="density", common_norm=False, bins=15, ax=ax)
         ax.axvline(threshold, color="0.2", ls="--", lw=0.8)
         ax.text(threshold, 1.0, f" VTE > {threshold:g}", transform=ax.get_xaxis_transform(),
                 va="top", fontsize=6.5)
         ax.set_xlabel("zIdPhi (IdPhi z-scored within rat)")
+        if ax.get_legend() is not None:
+            sns.move_legend(ax, **_OUTSIDE, frameon=False, fontsize=PRINT_STYLE["legend.fontsize"],
+                            title_fontsize=PRINT_STYLE["legend.fontsize"])
     return fig, ax
 
 
@@ -368,8 +591,9 @@ def _draw_maze(ax: Axes, world: GridWorld, movers: Sequence[Mover] = ()) -> None
                                    alpha=0.35, lw=0, zorder=0.6,
                                    label="moving obstacle track" if i == 0 and k == 0 else None))
     for name, (x, y) in {**lay.places, "S": lay.start}.items():
-        ax.text(x, y, name, ha="center", va="center", fontsize=7, weight="bold", color="0.15",
-                zorder=5)
+        ax.text(x, y, name, ha="center", va="center", fontsize=7, weight="bold", color="0.1",
+                zorder=PLACE_ZORDER, gid="place",
+                path_effects=[patheffects.withStroke(linewidth=2.0, foreground="white")])
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.set_aspect("equal")
@@ -429,9 +653,9 @@ def maze_paths(ds: xr.Dataset, *, recorded: int = -1, by: str = "group", ax: Axe
             if not x.size:
                 continue
             ax.plot(x + off, y + off, color=colours[g], lw=lw, zorder=3,
-                    label=f"{g} (rat {int(ds['subject_in_group'].values[s])})")
+                    label=rat_name(g, ds["subject_in_group"].values[s]))
             ax.plot(x[-1] + off, y[-1] + off, "o", ms=3, color=colours[g], zorder=4)
-        ax.set_title(f"episode {episode}", fontsize=7)
+        ax.set_title(f"{_unit_of(ds)} {episode}", fontsize=7)
         ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
     return fig, ax
 
@@ -455,13 +679,16 @@ def _pick_sweep(ds: xr.Dataset, world: GridWorld) -> tuple[int, int, int]:
 
 def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | None = None,
                 step: int | None = None, ax: Axes | Sequence[Axes] | None = None,
-                fig: Figure | None = None) -> tuple[Figure, Axes | Sequence[Axes]]:
+                fig: Figure | None = None, letters: bool | None = None
+                ) -> tuple[Figure, Axes | Sequence[Axes]]:
     """One theta sweep at the choice point: its branches over the maze, and how far ahead.
 
     Left: the maze, the rat's path so far (grey), the rat, and the cells each sweep branch
     reached at depths 1 … D (the decoded theta sequence), one colour per first action, the
-    branch of the action taken drawn thicker. Right: the distance of each branch's decoded
-    position from the rat against depth — the representation running ahead of the rat.
+    branch of the action taken drawn thicker; a branch whose first action runs into a wall
+    (it stays on the rat's cell at depth 1) is drawn thin and dashed under the others. Right:
+    the distance of each branch's decoded position from the rat against depth — the
+    representation running ahead of the rat. Legends outside the data area.
 
     Parameters
     ----------
@@ -470,7 +697,9 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
     subject, recorded, step : int, optional
         Which sweep (positions along the dims); default: the widest sweep at a choice cell.
     ax : Axes or pair of Axes, optional
-        One Axes draws the maze panel only.
+        One Axes draws the maze panel only (with its own legend).
+    letters : bool, optional
+        Panel letters a, b (default: when this function makes the figure).
 
     Returns
     -------
@@ -499,40 +728,83 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
     py = ds["traj_y"].values[subject, recorded, : step + 1]
     colours = sns.color_palette("colorblind", 8)
     single = ax is not None and not isinstance(ax, (list, tuple, np.ndarray))
+    # a branch whose first action runs into a wall stays on the rat's cell at depth 1: drawn
+    # under the real branches (thin, dashed), so that it never hides the one that moves
+    walled = [bool(np.isfinite(bx[b]).any() and bx[b][0] == rx and by_[b][0] == ry)
+              for b in range(bx.shape[0])]
+
+    def style(b: int) -> dict:
+        if walled[b]:
+            return dict(lw=0.8, ls=(0, (2, 1.5)), alpha=0.7, zorder=2.2)
+        return dict(lw=2.2 if b == action else 1.1, ls="-", alpha=0.95,
+                    zorder=3.5 if b == action else 3.0)
+
+    # branches that decode the same cells are one line, named by all their first actions, so
+    # that every legend entry is a visible line
+    seen: dict[tuple, list[int]] = {}
+    for b in range(bx.shape[0]):
+        ok = np.isfinite(bx[b])
+        if ok.any():
+            seen.setdefault((tuple(bx[b][ok]), tuple(by_[b][ok])), []).append(b)
+    lines = [(action if action in bs else bs[0], bs) for bs in seen.values()]
+
+    def label(bs: list[int]) -> str:
+        text = ", ".join(ACTIONS[b] + (" (taken)" if b == action else "") for b in bs)
+        return text + (" (wall)" if all(walled[b] for b in bs) else "")
+
     with print_style():
+        made = ax is None
         if ax is None:
-            fig = fig or Figure(figsize=DOUBLE, layout="constrained")
+            fig = fig or Figure(figsize=(DOUBLE[0] + 0.4, DOUBLE[1]), layout="constrained")
             ax = fig.subplots(1, 2, width_ratios=[1.3, 1])
         else:
             fig = fig or (ax if single else ax[0]).figure
+            for a in ([ax] if single else ax):
+                style_axes(a)
         maze_ax = ax if single else ax[0]
         _draw_maze(maze_ax, world, movers_of(ds))
         maze_ax.plot(px, py, color="0.55", lw=1.2, zorder=2, label="path so far")
-        for b in range(bx.shape[0]):
+        for b, bs in lines:
             ok = np.isfinite(bx[b])
-            if not ok.any():
-                continue
             xs, ys = np.r_[rx, bx[b][ok]], np.r_[ry, by_[b][ok]]
-            wide = b == action
-            maze_ax.plot(xs, ys, color=colours[b], lw=2.2 if wide else 1.0, zorder=3,
-                         alpha=0.95, label=f"{ACTIONS[b]}{' (taken)' if wide else ''}")
+            st = style(b)
+            maze_ax.plot(xs, ys, color=colours[b], label=label(bs), **st)
             maze_ax.scatter(xs[1:], ys[1:], s=np.linspace(14, 4, ok.sum()), color=colours[b],
-                            zorder=4, lw=0)
-        maze_ax.plot(rx, ry, "o", ms=6, mfc="white", mec="0.1", zorder=6)
+                            zorder=st["zorder"] + 0.1, lw=0, alpha=st["alpha"])
+        maze_ax.plot(rx, ry, "o", ms=6, mfc="white", mec="0.1", zorder=6, label="rat")
         episode = int(ds["recorded"].values[recorded])
-        maze_ax.set_title(f"rat {subject}, episode {episode}, step {step}", fontsize=7)
-        if not single:
+        unit = _unit_of(ds)
+        name = rat_name(ds["group"].values[subject], ds["subject_in_group"].values[subject])
+        maze_ax.set_title(f"{name}, {unit} {episode}, step {step}", fontsize=7)
+        if single:
+            _legend(maze_ax, title="sweep branch (first action)")
+        else:
             ahead = ax[1]
-            for b in range(bx.shape[0]):
+            for b, bs in lines:
                 ok = np.isfinite(bx[b])
-                if ok.any():
-                    d = np.hypot(bx[b][ok] - rx, by_[b][ok] - ry)
-                    ahead.plot(np.arange(1, ok.sum() + 1), d, "o-", ms=2.5, color=colours[b],
-                               lw=2.0 if b == action else 0.9, label=ACTIONS[b])
+                d = np.hypot(bx[b][ok] - rx, by_[b][ok] - ry)
+                st = style(b)
+                ahead.plot(np.arange(1, ok.sum() + 1), d, marker="o", ms=2.5, color=colours[b],
+                           label=label(bs), **st)
             ahead.set_xlabel("sweep depth")
             ahead.set_ylabel("decoded position ahead of the rat (cells)")
-            ahead.legend(title="first action", ncol=2, loc="upper left")
+            _legend(ahead, title="first action")
+            if letters is None and made or letters:
+                panel_letters(ax)
     return fig, ax
+
+
+def _unit_of(ds: xr.Dataset) -> str:
+    """:func:`time_unit` of a dataset: ``"trial"`` when its trials choose between places."""
+    if "n_choices" in ds:
+        return "trial" if float(np.nanmax(ds["n_choices"].values)) >= 2 else "episode"
+    try:
+        places = world_of(ds).layout.places
+    except MissingData:
+        return "episode"
+    goals = {str(g) for g in np.unique(ds["goal"].values)} if "goal" in ds else set()
+    # as the trial table's n_choices: the phase's choices, else the maze's named places
+    return "trial" if len(goals) >= 2 or len(places) >= 2 else "episode"
 
 
 def gallery(out_dir: str | Path, *, dpi: int = 90) -> list[Path]:
