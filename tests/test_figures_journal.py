@@ -12,12 +12,11 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from _analysis_data import make_dataset  # noqa: E402
+from hcvstr.analysis import figures as F  # noqa: E402
+from hcvstr.analysis.measures import trial_table  # noqa: E402
 from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-
-from hcvstr.analysis import figures as F  # noqa: E402
-from hcvstr.analysis.measures import trial_table  # noqa: E402
 
 
 @pytest.fixture(scope="module")

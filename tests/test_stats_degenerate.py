@@ -13,7 +13,6 @@ import pandas as pd
 import pytest
 import statsmodels.formula.api as smf
 from _analysis_data import planted_binary, planted_trials
-
 from hcvstr.analysis import stats
 
 F_MIXED = "vte ~ C(group, Treatment('lesion')) * C(trial_type, Treatment('post'))"
