@@ -6,17 +6,22 @@ The Q table is an array of shape (n_states, 8). Three update rules (Huang et al.
 - Q-learning: ``target = r + γ·max_a' Q(s', a')``;
 - SARSA: ``target = r + γ·Q(s', a')`` with a' the action actually chosen next;
 - model-based (the paper's): ``target = r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')``, the expectation
-  taken over the hippocampal model (:func:`hcvstr.hippocampus.expected_max_next`).
+  taken over the hippocampal model (:func:`expected_max_next`, read from the hippocampus's
+  :class:`~hcvstr.hippocampus.Model`).
+
+SARSA's update waits for the next action: :func:`learn` reports it deferred and
+:func:`complete_sarsa` applies it once that action is chosen.
 
 Maxima run over *choosable* actions only: an action that is never choosable in a state (a
 diagonal that would cut an obstacle's corner) is not an action there, and its entry holds −∞ so
 that it can neither inflate a maximum nor be chosen (a 0 there would beat every real move when
 moves cost). Terminal next states contribute 0.
 
-Action choice (Algorithm 1, lines 25–32): the greedy action with ties broken at random (from the
-rat's generator: with all-zero values an argmax that always takes the first index never explores
-its way to the goal), and the improved ε-greedy with the linearly decaying schedule
-``ε_k = ε_0 − (ε_0 − ε_f)·k/K``.
+Action choice (Algorithm 1, lines 25–32, :func:`choose`): when the ventral striatum reports the
+sweep certain, the best branch's first action; otherwise the improved ε-greedy with the linearly
+decaying schedule ``ε_k = ε_0 − (ε_0 − ε_f)·k/K``. The greedy action breaks ties at random (from
+the rat's generator: with all-zero values an argmax that always takes the first index never
+explores its way to the goal).
 """
 
 from __future__ import annotations
@@ -29,10 +34,14 @@ __all__ = [
     "RULE_Q",
     "RULE_SARSA",
     "RULE_EXPECTED",
+    "choose",
+    "complete_sarsa",
     "epsilon_at",
+    "expected_max_next",
     "initial_values",
     "max_q",
     "td_update",
+    "learn",
     "greedy_ties",
     "pick_tied",
     "row_greedy_ties",
@@ -88,6 +97,53 @@ def td_update(Q, s, a, target, alpha):
     delta = target - Q[s, a]
     Q[s, a] += alpha * delta
     return delta
+
+
+@njit(cache=True, inline="always")
+def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
+    """Σ_k P(k|s,a)·max_a' Q(s'_k, a'), terminal outcomes counting 0 (the model-based backup).
+
+    P comes from the hippocampal model's counts (:class:`~hcvstr.hippocampus.Model`).
+    """
+    if not multi[s, a]:  # a single outcome (always so in a static maze)
+        b = best_slot[s, a]
+        return 0.0 if done_m[s, a, b] else max_q(Q, succ[s, b])
+    n = total[s, a]
+    acc = 0.0
+    for k in range(counts.shape[2]):
+        c = counts[s, a, k]
+        if c > 0 and not done_m[s, a, k]:
+            acc += c * max_q(Q, succ[s, k])
+    return acc / n
+
+
+@njit(cache=True, inline="always")
+def learn(Q, succ, model, rule, s, a, r, done, s2, alpha, gamma):
+    """The TD update of one real step (s, a, r, s'); returns True when it is deferred (SARSA).
+
+    - SARSA, s' not terminal: deferred, the target needs the next action (:func:`complete_sarsa`);
+    - model-based (``RULE_EXPECTED``) where the model has seen more than one outcome of (s, a):
+      ``r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')``; with a single outcome seen this equals the
+      sample backup below, which is used;
+    - otherwise ``r`` at a terminal s', else ``r + γ·max_a' Q(s', a')``.
+    """
+    if rule == RULE_SARSA and not done:
+        return True
+    if rule == RULE_EXPECTED and model.multi[s, a]:
+        target = r + gamma * expected_max_next(s, a, model.counts, model.total, model.best_slot,
+                                               model.multi, model.done, succ, Q)
+        td_update(Q, s, a, target, alpha)
+    elif done:
+        td_update(Q, s, a, r, alpha)
+    else:
+        td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
+    return False
+
+
+@njit(cache=True, inline="always")
+def complete_sarsa(Q, s, a, r, s2, a2, alpha, gamma):
+    """SARSA's deferred update of (s, a, r) once the next action a' at s' is chosen."""
+    td_update(Q, s, a, r + gamma * Q[s2, a2], alpha)
 
 
 @njit(cache=True, inline="always")
@@ -179,3 +235,16 @@ def epsilon_greedy(values, valid, epsilon, rng):
                     return i
                 pick -= 1
     return argmax_random(values, valid, rng)
+
+
+@njit(cache=True, inline="always")
+def choose(values, valid, certain, epsilon, rng):
+    """The decision rule (Algorithm 1, lines 25–32): commit, or the improved ε-greedy.
+
+    ``certain`` is the ventral striatum's verdict on the sweep
+    (:func:`~hcvstr.ventral_striatum.commits`): then the best branch's first action
+    (:func:`argmax_random`); otherwise :func:`epsilon_greedy` on the same values.
+    """
+    if certain:
+        return argmax_random(values, valid, rng)
+    return epsilon_greedy(values, valid, epsilon, rng)

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 # basic
 import inspect
+import textwrap
 from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from typing import Any, ClassVar
 
 # framework
@@ -118,7 +120,7 @@ class GridMazeEnv(gymnasium.Env):
     - otherwise ``r_0 + lam·exp(−d²/(2·sigma²))`` with d the Euclidean distance (in cells) from
       the new cell to the goal (``reward_form="gaussian"``, the paper's), or
       ``r_0 + shaping_gamma·Φ(s') − Φ(s)`` with Φ that Gaussian term
-      (``reward_form="potential"``).
+      (``reward_form="potential"``); the default is listed under Arguments.
 
     ## Starting State
 
@@ -140,7 +142,9 @@ class GridMazeEnv(gymnasium.Env):
 
     ## Arguments
 
-    Every argument is keyword-only and may be passed to ``gymnasium.make``.
+    Every argument is keyword-only and may be passed to ``gymnasium.make``. The reward
+    arguments and their defaults are those of :class:`~hcvstr.params.RewardParams` (this list
+    is generated from its fields).
 
     Parameters
     ----------
@@ -164,24 +168,7 @@ class GridMazeEnv(gymnasium.Env):
         "speed": 0.5}`` (top-left cell of the block at the two ends of a horizontal, vertical
         or 45° track; speed in cells per step, in (0, 1]). Tracks must lie on free cells, must
         not overlap, and must keep off ``S`` and the named places.
-    r_goal : float, default=10.0
-        Reward on entering the goal.
-    r_obs : float, default=-1.0
-        Reward of a collision.
-    r_0 : float, default=-0.1
-        Base reward of every other step.
-    lam : float, default=0.08
-        Amplitude λ of the Gaussian goal-distance term.
-    sigma : float, optional
-        Width σ of the Gaussian term in cells; default a third of the maze's larger side.
-    reward_form : {"gaussian", "potential"}, default="gaussian"
-        The paper's Gaussian term, or potential-based shaping of it.
-    shaping_gamma : float, default=0.9
-        γ of the potential-based form.
-    r_wrong : float, default=0.0
-        Reward on entering one of ``terminals``.
-    max_steps : int, default=500
-        Steps after which an episode is truncated.
+    %(reward_parameters)s
     render_mode : {"ansi"}, optional
         ``"ansi"``: :meth:`render` returns the maze as text, the robot drawn as ``@`` and the
         moving obstacles as ``m``.
@@ -264,18 +251,7 @@ class GridMazeEnv(gymnasium.Env):
     # -- episode set-up ---------------------------------------------------------------------------
     def _check_episode(self, *, goal: Any, start: Any, context: Any, terminals: Any) -> None:
         """Validate an episode's goal, start, context and terminals (raises ConfigError)."""
-        w = self.world
-        if isinstance(context, bool) or not isinstance(context, (int, np.integer)) \
-                or not 0 <= context < w.n_contexts:
-            raise ConfigError(f"{ENV_ID}: context: expected an integer in "
-                              f"0..{w.n_contexts - 1}, got {context!r}")
-        g = w.cell(goal)
-        s = w.cell(start)
-        for t in terminals or ():
-            w.cell(t)
-        if g == s:
-            raise ConfigError(f"{ENV_ID}: start {start!r} is the goal {goal!r}; the goal is "
-                              "rewarded on entering it, so it cannot be the start")
+        self.world.check_episode(goal, start, context, terminals, where=f"{ENV_ID}: ")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[int, dict[str, Any]]:
@@ -315,16 +291,13 @@ class GridMazeEnv(gymnasium.Env):
         w = self.world
         if reset_movers:
             w.reset_movers()
-        s_cell = w.cell(ep["start"])
-        if w.occ[w.cell_y[s_cell], w.cell_x[s_cell]] > 0:
-            raise ConfigError(f"{ENV_ID}: start {ep['start']!r} is covered by a moving obstacle "
-                              "now; choose another start or reset the movers")
         state = w.reset(goal=ep["goal"], start=ep["start"], context=int(ep["context"]),
                         terminals=ep["terminals"])
         self.goal, self.start = ep["goal"], ep["start"]
         self.context, self.terminals = int(ep["context"]), ep["terminals"]
         self._needs_reset = False
         self._done = False
+        s_cell = w.robot_cell
         self._cell, self._t = s_cell, 0
         self._last = None
         return int(state), {"action_mask": w.action_mask(), "cell": s_cell,
@@ -399,6 +372,34 @@ class GridMazeEnv(gymnasium.Env):
             status += f" last={self._last[0]} r={self._last[1]:+.4f}"
         return "\n".join("".join(r) for r in rows) + "\n" + status + "\n"
 
+
+def _reward_parameters_doc() -> str:
+    """The numpydoc entries of the reward arguments, from :class:`RewardParams`'s fields."""
+    lines = []
+    for f in fields(RewardParams):
+        check = f.metadata["check"]
+        if check.startswith("choice:"):
+            kind = "{" + ", ".join(f'"{o}"' for o in check[len("choice:"):].split("|")) + "}"
+        else:
+            kind = "int" if check.startswith("int") else "float"
+        if f.default is None:
+            default = ", optional"
+        elif isinstance(f.default, str):
+            default = f', default="{f.default}"'
+        else:
+            default = f", default={f.default!r}"
+        doc = f.metadata["doc"]
+        text = (doc[0].upper() + doc[1:] if doc[0].isascii() else doc) + "."
+        if f.metadata["symbol"]:
+            text += f" Symbol {f.metadata['symbol']}."
+        lines.append(f"{f.name} : {kind}{default}")
+        lines.extend("    " + ln for ln in textwrap.wrap(text, 92))
+    return "\n    ".join(lines)
+
+
+if GridMazeEnv.__doc__:
+    GridMazeEnv.__doc__ = GridMazeEnv.__doc__.replace("%(reward_parameters)s",
+                                                      _reward_parameters_doc())
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="hcvstr.gym:GridMazeEnv")

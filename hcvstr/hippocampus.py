@@ -26,26 +26,54 @@ cell silenced there is no model at all.
 
 from __future__ import annotations
 
+# basic
+from typing import NamedTuple
+
 # framework
 import numpy as np
 from numba import njit
 
 # hcvstr
-from .dorsal_striatum import initial_values, max_q, row_greedy_ties, row_pick_tied
+from .dorsal_striatum import (
+    expected_max_next,
+    initial_values,
+    max_q,
+    row_greedy_ties,
+    row_pick_tied,
+    td_update,
+)
 from .ventral_striatum import certainty, certainty_bound, sweep_should_stop
 from .worlds import REVERSE, GridWorld
 
 __all__ = [
     "Hippocampus",
+    "Model",
     "SUCCESSOR_MOST_PROBABLE",
     "SUCCESSOR_SAMPLE",
+    "encode",
     "model_update",
     "sample_slot",
     "expected_max_next",
+    "replay",
     "sweep",
 ]
 
 SUCCESSOR_MOST_PROBABLE, SUCCESSOR_SAMPLE = 0, 1
+
+
+class Model(NamedTuple):
+    """The hippocampus's learned state, as compiled code reads it (see :class:`Hippocampus`)."""
+
+    counts: np.ndarray       #: (n_states, 8, 9) int32, N(s, a, k)
+    total: np.ndarray        #: (n_states, 8) int32, N(s, a)
+    best_slot: np.ndarray    #: (n_states, 8) int64, most probable slot, -1 if untried
+    multi: np.ndarray        #: (n_states, 8) bool, more than one outcome seen
+    reward: np.ndarray       #: (n_states, 8, 9) float64, last reward of each outcome
+    done: np.ndarray         #: (n_states, 8, 9) bool, whether that outcome ended the episode
+    r_hat: np.ndarray        #: (n_states, 8) float64, expected one-step reward
+    exp_pair: np.ndarray     #: (n_states * 8,) int64, the experience store (s * 8 + a)
+    n_exp: np.ndarray        #: (1,) int64, entries used in the store
+    alive_cell: np.ndarray   #: (n_cells,) bool, place cells not silenced
 
 
 # ----------------------------------------------------------------------------------------------
@@ -85,6 +113,18 @@ def model_update(s, a, k, r, done, counts, total, best_slot, multi, reward, done
 
 
 @njit(cache=True, inline="always")
+def encode(model, s, a, k, r, done, cell, new_cell):
+    """Encode one real transition, unless a silenced place cell is involved (the lesion gate).
+
+    ``cell`` and ``new_cell`` are the place cells of s and s'; a transition from or into a
+    silenced cell is never encoded (Algorithm 2, lines 18–19, under a hippocampal lesion).
+    """
+    if model.alive_cell[cell] and model.alive_cell[new_cell]:
+        model_update(s, a, k, r, done, model.counts, model.total, model.best_slot, model.multi,
+                     model.reward, model.done, model.r_hat, model.exp_pair, model.n_exp)
+
+
+@njit(cache=True, inline="always")
 def sample_slot(s, a, counts, total, best_slot, u):
     """Outcome slot k of (s, a) drawn with probability N(s,a,k)/N(s,a) using the uniform u.
 
@@ -111,24 +151,37 @@ def sample_slot(s, a, counts, total, best_slot, u):
 
 
 @njit(cache=True, inline="always")
-def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
-    """Σ_k P(k|s,a)·max_a' Q(s'_k, a'), terminal outcomes counting 0 (the model-based backup)."""
-    if not multi[s, a]:  # a single outcome (always so in a static maze)
-        b = best_slot[s, a]
-        return 0.0 if done_m[s, a, b] else max_q(Q, succ[s, b])
-    n = total[s, a]
-    acc = 0.0
-    for k in range(counts.shape[2]):
-        c = counts[s, a, k]
-        if c > 0 and not done_m[s, a, k]:
-            acc += c * max_q(Q, succ[s, k])
-    return acc / n
+def replay(n, Q, succ, model, alpha, gamma, rng):
+    """Dyna planning: n Q-learning updates on uniformly drawn experienced (s, a) via the model.
+
+    Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
+    model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
+    simulated transition, for every preset.
+    """
+    m = model.n_exp[0]
+    if m == 0:
+        return
+    exp_pair = model.exp_pair
+    best_slot = model.best_slot
+    multi = model.multi
+    for _ in range(n):
+        p = exp_pair[int(rng.random() * m)]
+        s = p >> 3
+        a = p & 7
+        k = best_slot[s, a]                        # re-live (s, a) in the model
+        if multi[s, a]:
+            k = sample_slot(s, a, model.counts, model.total, best_slot, rng.random())
+        r = model.reward[s, a, k]
+        if model.done[s, a, k]:
+            target = r
+        else:
+            target = r + gamma * max_q(Q, succ[s, k])
+        td_update(Q, s, a, target, alpha)
 
 
 @njit(cache=True, inline="always")
-def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, mode,
-          absorbing, lookahead, max_depth, depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng,
-          sums, branch):
+def sweep(s, valid_now, V, succ, model, mode, absorbing, lookahead, max_depth, depth_gamma, beta,
+          sweep_cert_thr, gate, vstr_on, rng, sums, branch):
     """Algorithm 1's forward sweep from state ``s``.
 
     Parameters
@@ -141,7 +194,9 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
         The values the sweep accumulates: the dorsal striatum's Q, or the model's predicted
         rewards when the dorsal striatum is lesioned. Never-choosable actions hold −∞, which is
         the static action mask beyond depth 1.
-    succ, counts, total, best_slot, multi, done_m, r_hat
+    succ : ndarray of int64, shape (n_states, 9)
+        State reached through each displacement slot (:attr:`GridWorld.succ`).
+    model : Model
         The hippocampal model (see :class:`Hippocampus`).
     mode : int
         How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
@@ -183,6 +238,12 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
     cert : float
         Certainty when the sweep stopped (NaN without ventral striatum).
     """
+    counts = model.counts
+    total = model.total
+    best_slot = model.best_slot
+    multi = model.multi
+    done_m = model.done
+    r_hat = model.r_hat
     cur = np.empty(8, dtype=np.int64)
     prev = np.empty(8, dtype=np.int64)
     held = np.full(8, np.nan)        # value an ended branch keeps adding (NaN: not ended)
@@ -324,6 +385,12 @@ class Hippocampus:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 
     @property
+    def model(self) -> Model:
+        """The learned state as one :class:`Model` (the arrays themselves, not copies)."""
+        return Model(self.counts, self.total, self.best_slot, self.multi, self.reward, self.done,
+                     self.r_hat, self.exp_pair, self.n_exp, self.alive_cell)
+
+    @property
     def n_experienced(self) -> int:
         """Number of distinct experienced (s, a) pairs in the store."""
         return int(self.n_exp[0])
@@ -332,12 +399,8 @@ class Hippocampus:
     def observe(self, s: int, a: int, s_next: int, r: float, done: bool) -> None:
         """Encode one transition (a Python-level entry point; the episode loop is compiled)."""
         w = self.world
-        c, c2 = s % w.n_cells, s_next % w.n_cells
-        if not (self.alive_cell[c] and self.alive_cell[c2]):
-            return
         k = int(np.nonzero(w.succ[s] == s_next)[0][0])
-        model_update(s, a, k, float(r), bool(done), self.counts, self.total, self.best_slot,
-                     self.multi, self.reward, self.done, self.r_hat, self.exp_pair, self.n_exp)
+        encode(self.model, s, a, k, float(r), bool(done), s % w.n_cells, s_next % w.n_cells)
 
     def transition_probabilities(self, s: int, a: int) -> dict[int, float]:
         """P(s'|s,a) from the counts, as ``{s': p}`` (empty if (s, a) was never tried)."""
@@ -419,10 +482,10 @@ class Hippocampus:
         sums = np.zeros(8)
         branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
         mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
-        depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
-                             self.total, self.best_slot, self.multi, self.done, self.r_hat, mode,
-                             branch_end == "absorbing", value == "lookahead", max(max_depth, 1),
-                             depth_gamma, beta, sweep_cert_thr, gate, vstr_on, rng, sums, branch)
+        depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.model,
+                             mode, branch_end == "absorbing", value == "lookahead",
+                             max(max_depth, 1), depth_gamma, beta, sweep_cert_thr, gate,
+                             vstr_on, rng, sums, branch)
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 

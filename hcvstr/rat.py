@@ -33,6 +33,7 @@ from __future__ import annotations
 # basic
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 # framework
 import numpy as np
@@ -43,37 +44,35 @@ from .dorsal_striatum import (
     RULE_EXPECTED,
     RULE_Q,
     RULE_SARSA,
-    argmax_random,
+    choose,
+    complete_sarsa,
     epsilon_at,
-    epsilon_greedy,
     initial_values,
-    max_q,
-    td_update,
+    learn,
 )
 from .hippocampus import (
     SUCCESSOR_MOST_PROBABLE,
     SUCCESSOR_SAMPLE,
     Hippocampus,
-    expected_max_next,
-    model_update,
-    sample_slot,
+    encode,
+    replay,
     sweep,
 )
 from .params import AgentParams, ConfigError, did_you_mean, from_mapping
-from .ventral_striatum import certainty
+from .ventral_striatum import certainty, commits, deliberates
 from .worlds import (
     ACTION_SLOT,
     DX,
     DY,
     STAY_SLOT,
     GridWorld,
-    advance_movers,
     choosable_now,
     resolve_move,
-    step_reward,
+    world_step,
 )
 
-__all__ = ["Preset", "PRESETS", "Lesion", "Episode", "History", "Rat", "run_episode"]
+__all__ = ["Preset", "PRESETS", "Lesion", "Episode", "History", "Rat", "Values", "Settings",
+           "Recorder", "run_episode", "run_block"]
 
 
 @dataclass(frozen=True)
@@ -167,89 +166,154 @@ N_SUMMARY = 12
 _SQRT2 = np.sqrt(2.0)
 
 
+class Values(NamedTuple):
+    """The decision values: the dorsal striatum's Q, and V, what decisions are scored on.
+
+    ``V`` is ``Q`` itself, or (dorsal striatum lesioned) the hippocampal model's r̂.
+    """
+
+    Q: np.ndarray   #: (n_states, 8) habit values, learned and replayed
+    V: np.ndarray   #: (n_states, 8) values the decisions and sweeps read
+
+
+class Settings(NamedTuple):
+    """The rule, switches and parameters of one rat, as the compiled loop reads them.
+
+    Built by :meth:`Rat._settings` from the preset, the lesions and :class:`AgentParams`.
+    """
+
+    rule: int                 #: RULE_Q, RULE_SARSA or RULE_EXPECTED
+    sweeping: bool            #: forward sweeps choose the action
+    gate: bool                #: certainty may stop the sweep and commit to its best branch
+    vstr_on: bool             #: a certainty signal exists (ventral striatum intact)
+    learn_q: bool             #: habit values are learned and replayed (dorsal striatum intact)
+    mode: int                 #: sweep successor: SUCCESSOR_MOST_PROBABLE or SUCCESSOR_SAMPLE
+    absorbing: bool           #: sweep_branch_end == "absorbing"
+    lookahead: bool           #: sweep_value == "lookahead"
+    max_depth: int            #: Max_depth (>= 1)
+    alpha: float              #: α
+    gamma: float              #: γ of the TD targets
+    depth_gamma: float        #: γ of the sweep's depth discount
+    beta: float               #: softmax inverse temperature β
+    sweep_cert_thr: float     #: SweepCertThr
+    n_plan: int               #: replays per step (per-step) or per step taken (per-episode)
+    plan_per_step: bool
+    plan_per_episode: bool
+    plan_after_goal: bool
+
+
+class Recorder(NamedTuple):
+    """Buffers the loop writes: the per-step record and the choice-point events."""
+
+    state: np.ndarray         #: (max_steps,) int64
+    action: np.ndarray        #: (max_steps,) int64
+    reward: np.ndarray        #: (max_steps,) float64
+    depth: np.ndarray         #: (max_steps,) int64
+    certainty_first: np.ndarray
+    certainty: np.ndarray
+    collided: np.ndarray      #: (max_steps,) bool
+    branch_states: np.ndarray  #: (max_steps, 8, max_depth) int64
+    ev_step: np.ndarray       #: (capacity,) int64; the event buffers
+    ev_cell: np.ndarray
+    ev_depth: np.ndarray
+    ev_certainty_first: np.ndarray
+    ev_certainty: np.ndarray
+    ev_action: np.ndarray
+    ev_vte: np.ndarray
+
+
 @njit(cache=True, inline="always")
-def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ,
-            counts, total, best_slot, multi, done_m, r_hat, sweeping, gate, vstr_on, mode,
-            absorbing, lookahead, max_depth, depth_gamma, beta, sweep_cert_thr, epsilon, rng,
-            valid, sums, branch):
-    """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``."""
-    if has_movers:
-        choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
+def _decide(s, cell, maze, movers, V, model, st, epsilon, rng, valid, sums, branch):
+    """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``.
+
+    The areas combined: the choosable actions now (world), the forward sweep (hippocampus), its
+    certainty (ventral striatum) and the decision rule (dorsal striatum).
+    """
+    if movers.length.shape[0] > 0:
+        choosable_now(cell, maze.choosable_cell, maze.cell_x, maze.cell_y, movers.occ, valid)
     else:
         for i in range(8):
-            valid[i] = choosable_cell[cell, i]
-    if sweeping:
-        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
-                             mode, absorbing, lookahead, max_depth, depth_gamma, beta,
-                             sweep_cert_thr, gate, vstr_on, rng, sums, branch)
-        if gate and vstr_on and c >= sweep_cert_thr:
-            a = argmax_random(sums, valid, rng)       # certain: the best branch's first action
-        else:
-            a = epsilon_greedy(sums, valid, epsilon, rng)   # still uncertain: improved ε-greedy
+            valid[i] = maze.choosable_cell[cell, i]
+    if st.sweeping:
+        depth, c1, c = sweep(s, valid, V, maze.succ, model, st.mode, st.absorbing, st.lookahead,
+                             st.max_depth, st.depth_gamma, st.beta, st.sweep_cert_thr, st.gate,
+                             st.vstr_on, rng, sums, branch)
+        a = choose(sums, valid, commits(c, st.gate, st.vstr_on, st.sweep_cert_thr), epsilon, rng)
         return a, depth, c1, c
     for i in range(8):
         sums[i] = V[s, i]
-    c1 = certainty(sums, valid, beta) if vstr_on else np.nan
-    return epsilon_greedy(sums, valid, epsilon, rng), 0, c1, c1
+    c1 = certainty(sums, valid, st.beta) if st.vstr_on else np.nan
+    return choose(sums, valid, False, epsilon, rng), 0, c1, c1
 
 
 @njit(cache=True, inline="always")
-def _replay(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-            exp_pair, n_exp, alpha, gamma, rng):
-    """Dyna planning: n updates on uniformly drawn experienced (s, a) through the model.
+def _record_event(rec, i, t, cell, depth, c1, c, a, delib):
+    """Write decision i of the block's event buffers (a decision in a choice-point cell)."""
+    rec.ev_step[i] = t
+    rec.ev_cell[i] = cell
+    rec.ev_depth[i] = depth
+    rec.ev_certainty_first[i] = c1
+    rec.ev_certainty[i] = c
+    rec.ev_action[i] = a
+    rec.ev_vte[i] = delib
 
-    Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
-    model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
-    simulated transition, for every preset.
-    """
-    m = n_exp[0]
-    if m == 0:
-        return
-    for _ in range(n):
-        p = exp_pair[int(rng.random() * m)]
-        s = p >> 3
-        a = p & 7
-        k = best_slot[s, a]                        # re-live (s, a) in the model
-        if multi[s, a]:
-            k = sample_slot(s, a, counts, total, best_slot, rng.random())
-        r = reward_m[s, a, k]
-        if done_m[s, a, k]:
-            target = r
-        else:
-            target = r + gamma * max_q(Q, succ[s, k])
-        td_update(Q, s, a, target, alpha)
+
+@njit(cache=True, inline="always")
+def _record_decision(rec, t, s, a, depth, c1, c, branch, sweeping):
+    """Write step t's decision to the per-step record."""
+    rec.state[t] = s
+    rec.action[t] = a
+    rec.depth[t] = depth
+    rec.certainty_first[t] = c1
+    rec.certainty[t] = c
+    out = rec.branch_states
+    for i in range(8):
+        for j in range(branch.shape[1]):
+            out[t, i, j] = branch[i, j] if sweeping else -1
 
 
 @njit(cache=True)
-def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
-                mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
-                start_cell, context, goal_cell, phi, terminal_r, place_id, choice_cells,
-                max_steps, r_obs, r_0, potential, shaping_gamma,
-                Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
-                alive_cell,
-                rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
-                alpha, gamma,
-                depth_gamma, beta, sweep_cert_thr, epsilon, n_plan, plan_per_step,
-                plan_per_episode, plan_after_goal, rng,
-                record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
-                rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
-                ev_action, ev_delib, out):
+def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values, model, st,
+                epsilon, rng, record, rec, ev0, out):
     """Run one episode of one rat (Algorithm 2), mutating the rat's and the world's state.
 
     The loop per step: Algorithm 1 chooses the action (and SARSA's previous update, which waits
-    for it, is applied); the decision is recorded; the obstacles move; the robot's move is
-    resolved and rewarded; the hippocampus encodes the transition (unless a silenced cell is
-    involved); the dorsal striatum updates Q (model-based backup where the model knows (s, a),
-    else the sample backup); Dyna replays if per-step. After the episode, ``n_plan`` × its steps
+    for it, is applied); the decision is recorded; the world steps (:func:`~hcvstr.worlds.
+    world_step`: the obstacles move, the robot's move is resolved and rewarded); the hippocampus
+    encodes the transition (:func:`~hcvstr.hippocampus.encode`, unless a silenced cell is
+    involved); the dorsal striatum learns (:func:`~hcvstr.dorsal_striatum.learn`); Dyna replays
+    if per-step (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps
     replays follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
-    Decisions in choice-point cells are written to the event buffers; everything per step to the
-    record buffers when ``record`` is set. ``out`` receives the summary (see ``S_*``).
+
+    Parameters
+    ----------
+    maze : Maze
+    movers : Movers
+    rewards : Rewards
+        Goal tables; ``g`` is this episode's row.
+    start_cell, context, goal_cell : int
+    values : Values
+    model : Model
+    st : Settings
+    epsilon : float
+        This episode's exploration probability.
+    rng : numpy.random.Generator
+    record : bool
+        Write every step to ``rec``'s per-step buffers.
+    rec : Recorder
+        Decisions in choice-point cells go to its event buffers from index ``ev0`` on.
+    ev0 : int
+    out : ndarray, shape (N_SUMMARY,)
+        Receives the summary (see ``S_*``).
     """
-    has_movers = mv_len.shape[0] > 0
+    Q = values.Q
+    V = values.V
+    succ = maze.succ
+    max_steps = rewards.max_steps
     valid = np.zeros(8, dtype=np.bool_)
     sums = np.zeros(8)
-    branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
-    offset = context * n_cells
+    branch = np.full((8, rec.branch_states.shape[2]), -1, dtype=np.int64)
+    offset = context * maze.n_cells
     cell = start_cell
     s = offset + cell
     ret = 0.0
@@ -271,48 +335,27 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
         if t == max_steps and not pending:
             break
         # -- Algorithm 1: choose the action at s ---------------------------------------------------
-        a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
-                                  occ, counts, total, best_slot, multi, done_m, r_hat, sweeping,
-                                  gate, vstr_on, mode, absorbing, lookahead, max_depth,
-                                  depth_gamma, beta, sweep_cert_thr, epsilon, rng, valid, sums,
+        a, depth, c1, c = _decide(s, cell, maze, movers, V, model, st, epsilon, rng, valid, sums,
                                   branch)
         if pending:
-            td_update(Q, ps, pa, pr + gamma * Q[s, a], alpha)
+            complete_sarsa(Q, ps, pa, pr, s, a, st.alpha, st.gamma)
             pending = False
         if t == max_steps:
             break            # cut off: that decision only completed SARSA's last update
-        delib = (not vstr_on) or c1 < sweep_cert_thr
+        delib = deliberates(c1, st.vstr_on, st.sweep_cert_thr)
         depth_sum += depth
         if not np.isnan(c):
             cert_sum += c
             n_cert += 1
         if delib:
             n_delib += 1
-        if choice_cells[cell]:
-            ev_step[n_ev] = t
-            ev_cell[n_ev] = cell
-            ev_depth[n_ev] = depth
-            ev_cert1[n_ev] = c1
-            ev_cert[n_ev] = c
-            ev_action[n_ev] = a
-            ev_delib[n_ev] = delib
+        if maze.choice_cells[cell]:
+            _record_event(rec, ev0 + n_ev, t, cell, depth, c1, c, a, delib)
             n_ev += 1
         if record:
-            rec_state[t] = s
-            rec_action[t] = a
-            rec_depth[t] = depth
-            rec_cert1[t] = c1
-            rec_cert[t] = c
-            for i in range(8):
-                for j in range(branch.shape[1]):
-                    rec_branch[t, i, j] = branch[i, j] if sweeping else -1
+            _record_decision(rec, t, s, a, depth, c1, c, branch, st.sweeping)
         # -- the world: obstacles move, the move is resolved, the reward given ------------------
-        if has_movers:
-            advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir,
-                           mv_acc, occ, cell_x[cell], cell_y[cell])
-        new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
-        r, done = step_reward(cell, new_cell, hit, phi, terminal_r, r_obs, r_0, potential,
-                              shaping_gamma)
+        new_cell, hit, r, done = world_step(maze, movers, rewards, g, cell, a, valid[a])
         s2 = offset + new_cell
         k = STAY_SLOT if hit else ACTION_SLOT[a]
         ret += r
@@ -322,43 +365,31 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
             path += _SQRT2
         else:
             path += 1.0
-        if first_place < 0 and not hit and place_id[new_cell] >= 0 and new_cell != start_cell:
-            first_place = place_id[new_cell]          # entered: not bumped in, not the start
+        if (first_place < 0 and not hit and maze.place_id[new_cell] >= 0
+                and new_cell != start_cell):
+            first_place = maze.place_id[new_cell]     # entered: not bumped in, not the start
         if record:
-            rec_reward[t] = r
-            rec_collided[t] = hit
+            rec.reward[t] = r
+            rec.collided[t] = hit
         steps = t + 1
-        # -- hippocampus: encode the transition ------------------------------------------------
-        if alive_cell[cell] and alive_cell[new_cell]:
-            model_update(s, a, k, r, done, counts, total, best_slot, multi, reward_m, done_m,
-                         r_hat, exp_pair, n_exp)
+        # -- hippocampus: encode the transition (the lesion gate is inside) --------------------
+        encode(model, s, a, k, r, done, cell, new_cell)
         # -- dorsal striatum: learn ----------------------------------------------------------------
-        if learn_q:
-            if rule == RULE_SARSA and not done:
+        if st.learn_q:
+            if learn(Q, succ, model, st.rule, s, a, r, done, s2, st.alpha, st.gamma):
                 pending = True
                 ps = s
                 pa = a
                 pr = r
-            elif rule == RULE_EXPECTED and multi[s, a]:
-                # the model-based backup; with a single outcome seen it is the sample backup
-                target = r + gamma * expected_max_next(s, a, counts, total, best_slot, multi,
-                                                       done_m, succ, Q)
-                td_update(Q, s, a, target, alpha)
-            elif done:
-                td_update(Q, s, a, r, alpha)
-            else:
-                td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
-            if plan_per_step:
-                _replay(n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                        done_m, exp_pair, n_exp, alpha, gamma, rng)
+            if st.plan_per_step:
+                replay(st.n_plan, Q, succ, model, st.alpha, st.gamma, rng)
         cell = new_cell
         s = s2
         if done:
             reached = new_cell == goal_cell
             break
-    if learn_q and (plan_per_episode or (plan_after_goal and reached)):
-        _replay(n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
-                done_m, exp_pair, n_exp, alpha, gamma, rng)
+    if st.learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
+        replay(st.n_plan * steps, Q, succ, model, st.alpha, st.gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0
     out[S_RETURN] = ret
@@ -374,19 +405,8 @@ def run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
 
 
 @njit(cache=True)
-def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
-              mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
-              start_cells, contexts, goal_cells, table, phi_tab, term_tab, place_id,
-              choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
-              Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
-              alive_cell,
-              rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
-              alpha, gamma,
-              depth_gamma, beta, sweep_cert_thr, epsilons, n_plan, plan_per_step,
-              plan_per_episode, plan_after_goal, rng,
-              record, rec_state, rec_action, rec_reward, rec_depth, rec_cert1, rec_cert,
-              rec_collided, rec_branch, ev_step, ev_cell, ev_depth, ev_cert1, ev_cert,
-              ev_action, ev_delib, summaries):
+def run_block(maze, movers, rewards, table, start_cells, contexts, goal_cells, values, model, st,
+              epsilons, rng, record, rec, summaries):
     """Run consecutive episodes in one compiled call (see :func:`run_episode`).
 
     Episode e starts at ``start_cells[e]`` in context ``contexts[e]`` with the rewards of goal
@@ -396,26 +416,13 @@ def run_block(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
     episode's summary vector.
     """
     n_ev = 0
-    cap = ev_step.shape[0]
+    cap = rec.ev_step.shape[0]
     for e in range(start_cells.shape[0]):
-        if n_ev + max_steps > cap:
+        if n_ev + rewards.max_steps > cap:
             return e, n_ev
-        g = table[e]
-        rec_e = record and e == 0
-        run_episode(cell_x, cell_y, cell_of, choosable_cell, succ, n_cells,
-                    mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
-                    start_cells[e], contexts[e], goal_cells[e], phi_tab[g], term_tab[g],
-                    place_id, choice_cells, max_steps, r_obs, r_0, potential, shaping_gamma,
-                    Q, V, counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp,
-                    alive_cell,
-                    rule, sweeping, gate, vstr_on, learn_q, mode, absorbing, lookahead, max_depth,
-                    alpha,
-                    gamma, depth_gamma, beta, sweep_cert_thr, epsilons[e], n_plan,
-                    plan_per_step, plan_per_episode, plan_after_goal, rng,
-                    rec_e, rec_state, rec_action, rec_reward, rec_depth, rec_cert1,
-                    rec_cert, rec_collided, rec_branch, ev_step[n_ev:], ev_cell[n_ev:],
-                    ev_depth[n_ev:], ev_cert1[n_ev:], ev_cert[n_ev:], ev_action[n_ev:],
-                    ev_delib[n_ev:], summaries[e])
+        run_episode(maze, movers, rewards, table[e], start_cells[e], contexts[e], goal_cells[e],
+                    values, model, st, epsilons[e], rng, record and e == 0, rec, n_ev,
+                    summaries[e])
         n_ev += np.int64(summaries[e, S_N_EVENTS])
     return start_cells.shape[0], n_ev
 
@@ -568,17 +575,19 @@ class Rat:
         self._wire()
         steps = world.rewards.max_steps
         d = max(1, params.max_depth)
-        self._rec = dict(
+        cap = max(4 * steps, 1 << 16)      # event buffer; a block stops before it could overflow
+        self._recorder = Recorder(
             state=np.zeros(steps, np.int64), action=np.zeros(steps, np.int64),
             reward=np.zeros(steps), depth=np.zeros(steps, np.int64),
             certainty_first=np.zeros(steps), certainty=np.zeros(steps),
-            collided=np.zeros(steps, np.bool_), branch_states=np.full((steps, 8, d), -1, np.int64))
-        cap = max(4 * steps, 1 << 16)      # event buffer; a block stops before it could overflow
-        self._ev = dict(
-            step=np.zeros(cap, np.int64), cell=np.zeros(cap, np.int64),
-            depth=np.zeros(cap, np.int64), certainty_first=np.zeros(cap),
-            certainty=np.zeros(cap), action=np.zeros(cap, np.int64),
-            vte=np.zeros(cap, np.bool_))
+            collided=np.zeros(steps, np.bool_), branch_states=np.full((steps, 8, d), -1, np.int64),
+            ev_step=np.zeros(cap, np.int64), ev_cell=np.zeros(cap, np.int64),
+            ev_depth=np.zeros(cap, np.int64), ev_certainty_first=np.zeros(cap),
+            ev_certainty=np.zeros(cap), ev_action=np.zeros(cap, np.int64),
+            ev_vte=np.zeros(cap, np.bool_))
+        rec = self._recorder
+        self._rec = {k: getattr(rec, k) for k in rec._fields if not k.startswith("ev_")}
+        self._ev = {k[3:]: getattr(rec, k) for k in rec._fields if k.startswith("ev_")}
         self._goal_cache: dict = {}
 
     def _wire(self) -> None:
@@ -601,6 +610,19 @@ class Rat:
         self.plan_per_episode = pre.plans and cadence == "per-episode" and p.n_plan > 0
         self.plan_after_goal = pre.plans and cadence == "after-goal" and p.n_plan > 0
         self.mode = SUCCESSOR_SAMPLE if p.sweep_successor == "sample" else SUCCESSOR_MOST_PROBABLE
+
+    def _settings(self) -> Settings:
+        """The compiled loop's :class:`Settings` from the wiring and the parameters."""
+        p = self.params
+        return Settings(
+            rule=int(self.preset.rule), sweeping=bool(self.sweeping), gate=bool(self.gate),
+            vstr_on=bool(self.vstr_on), learn_q=bool(self.learn_q), mode=int(self.mode),
+            absorbing=p.sweep_branch_end == "absorbing", lookahead=p.sweep_value == "lookahead",
+            max_depth=int(max(1, p.max_depth)), alpha=float(p.alpha), gamma=float(p.gamma),
+            depth_gamma=float(p.depth_gamma), beta=float(p.beta),
+            sweep_cert_thr=float(p.sweep_cert_thr), n_plan=int(p.n_plan),
+            plan_per_step=bool(self.plan_per_step), plan_per_episode=bool(self.plan_per_episode),
+            plan_after_goal=bool(self.plan_after_goal))
 
     # -- episodes ----------------------------------------------------------------------------------
     def run(self, goals: Sequence[str | int], *, epsilons: Sequence[float],
@@ -629,35 +651,35 @@ class Rat:
         -------
         History
         """
-        w, hc, p, rw = self.world, self.hippocampus, self.params, self.world.rewards
+        w, p = self.world, self.params
         n = len(goals)
         if len(epsilons) != n:
             raise ValueError(f"epsilons has {len(epsilons)} entries for {n} goals")
-        goal_cells = np.array([w.cell(g) for g in goals], dtype=np.int64)
-        start_cells = np.array([w.cell(x) for x in starts] if starts is not None
-                               else [w.start_cell] * n, dtype=np.int64)
-        on_track = w.track_cells[start_cells]
-        if on_track.any():
-            e = int(np.argmax(on_track))
-            raise ConfigError(f"episode {e}: the start {(starts or ['S'])[e]!r} lies on a moving "
-                              "obstacle's track; start trials off the tracks")
-        if np.any(start_cells == goal_cells):
-            e = int(np.argmax(start_cells == goal_cells))
-            raise ConfigError(f"episode {e}: the start is the goal {goals[e]!r}; the goal is "
-                              "rewarded on entering it")
-        ctx = np.array(contexts if contexts is not None else [0] * n, dtype=np.int64)
-        if ctx.size and (ctx.min() < 0 or ctx.max() >= w.n_contexts):
-            raise ConfigError(f"context outside 0..{w.n_contexts - 1}")
+        if starts is not None and len(starts) != n:
+            raise ValueError(f"starts has {len(starts)} entries for {n} goals")
+        goal_cells = np.zeros(n, dtype=np.int64)
+        start_cells = np.zeros(n, dtype=np.int64)
+        ctx = np.zeros(n, dtype=np.int64)
         table = np.zeros(n, dtype=np.int64)
         keys: dict = {}
         for e in range(n):
-            term = tuple(w.cell(t) for t in terminals[e]) if terminals is not None else ()
-            key = (int(goal_cells[e]), term)
+            start = starts[e] if starts is not None else "S"
+            context = contexts[e] if contexts is not None else 0
+            g, c, term = w.check_episode(goals[e], start, context,
+                                         terminals[e] if terminals is not None else None,
+                                         where=f"episode {e}: ")
+            goal_cells[e], start_cells[e], ctx[e] = g, c, context
+            key = (g, term)
             if key not in self._goal_cache:
                 self._goal_cache[key] = w.goal_arrays(key[0], term)
             table[e] = keys.setdefault(key, len(keys))
         phi_tab = np.array([self._goal_cache[k][0] for k in keys]).reshape(len(keys), w.n_cells)
         term_tab = np.array([self._goal_cache[k][1] for k in keys]).reshape(len(keys), w.n_cells)
+        rewards = w.reward_tables(phi_tab, term_tab)
+        movers = w.mover_state()
+        values = Values(self.Q, self.V)
+        model = self.hippocampus.model
+        st = self._settings()
         eps = np.asarray(epsilons, dtype=np.float64)
         summaries = np.zeros((n, N_SUMMARY))
         rec, ev = self._rec, self._ev
@@ -667,25 +689,9 @@ class Rat:
         while e < n:
             rec_now = e in recorded
             end = next((k for k in recorded if k > e), n)
-            done, n_ev = run_block(
-                w.cell_x, w.cell_y, w.cell_of, w.choosable_cell, w.succ, w.n_cells,
-                w.mv_origin, w.mv_unit, w.mv_len, w.mv_size, w.mv_speed, w.mv_off, w.mv_dir,
-                w.mv_acc, w.occ,
-                start_cells[e:end], ctx[e:end], goal_cells[e:end], table[e:end], phi_tab,
-                term_tab, w.place_id, w.choice_cells, rw.max_steps, rw.r_obs, rw.r_0,
-                rw.reward_form == "potential", rw.shaping_gamma,
-                self.Q, self.V, hc.counts, hc.total, hc.best_slot, hc.multi, hc.reward, hc.done,
-                hc.r_hat, hc.exp_pair, hc.n_exp, hc.alive_cell,
-                self.preset.rule, self.sweeping, self.gate, self.vstr_on, self.learn_q,
-                self.mode, p.sweep_branch_end == "absorbing", p.sweep_value == "lookahead",
-                max(1, p.max_depth), p.alpha,
-                p.gamma, p.depth_gamma, p.beta, p.sweep_cert_thr, eps[e:end], p.n_plan,
-                self.plan_per_step, self.plan_per_episode, self.plan_after_goal, self.rng,
-                rec_now, rec["state"], rec["action"], rec["reward"], rec["depth"],
-                rec["certainty_first"], rec["certainty"], rec["collided"],
-                rec["branch_states"], ev["step"], ev["cell"], ev["depth"],
-                ev["certainty_first"], ev["certainty"], ev["action"], ev["vte"],
-                summaries[e:end])
+            done, n_ev = run_block(w.maze, movers, rewards, table[e:end], start_cells[e:end],
+                                   ctx[e:end], goal_cells[e:end], values, model, st, eps[e:end],
+                                   self.rng, rec_now, self._recorder, summaries[e:end])
             if n_ev:
                 chunk = {k: v[:n_ev].copy() for k, v in ev.items()}
                 per = summaries[e:e + done, S_N_EVENTS].astype(np.int64)

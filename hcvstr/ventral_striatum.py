@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["certainty", "certainty_bound", "softmax", "sweep_should_stop"]
+__all__ = ["certainty", "certainty_bound", "commits", "deliberates", "softmax", "sweep_should_stop"]
 
 
 @njit(cache=True, inline="always")
@@ -95,3 +95,21 @@ def softmax(values: np.ndarray, beta: float = 1.0) -> np.ndarray:
 def sweep_should_stop(cert, sweep_cert_thr):
     """The stop rule of Algorithm 1, line 16: stop once ``cert >= SweepCertThr``."""
     return cert >= sweep_cert_thr
+
+
+@njit(cache=True, inline="always")
+def commits(cert, gate, vstr_on, sweep_cert_thr):
+    """Whether the sweep ended certain, so the rat takes the best branch (Algorithm 1, line 25).
+
+    Only when certainty gates the decision (``gate``) and the ventral striatum is intact.
+    """
+    return gate and vstr_on and sweep_should_stop(cert, sweep_cert_thr)
+
+
+@njit(cache=True, inline="always")
+def deliberates(cert_first, vstr_on, sweep_cert_thr):
+    """Whether a decision counts as deliberation (VTE): certainty after depth 1 below threshold.
+
+    Without a ventral striatum (no certainty signal) every decision does.
+    """
+    return (not vstr_on) or cert_first < sweep_cert_thr

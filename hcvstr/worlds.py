@@ -33,6 +33,7 @@ import textwrap
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 # framework
 import numpy as np
@@ -52,6 +53,10 @@ __all__ = [
     "parse_layout",
     "Mover",
     "GridWorld",
+    "Maze",
+    "Movers",
+    "Rewards",
+    "world_step",
 ]
 
 #: Action names in index order.
@@ -281,6 +286,49 @@ class Mover:
 
 
 # ----------------------------------------------------------------------------------------------
+# The world as the compiled code reads it
+# ----------------------------------------------------------------------------------------------
+
+class Maze(NamedTuple):
+    """The static maze, as compiled code reads it (see :class:`GridWorld` for each field)."""
+
+    cell_x: np.ndarray           #: (n_cells,) int64
+    cell_y: np.ndarray           #: (n_cells,) int64
+    cell_of: np.ndarray          #: (height, width) int64, -1 for obstacles
+    choosable_cell: np.ndarray   #: (n_cells, 8) bool, the static corner rule
+    succ: np.ndarray             #: (n_states, 9) int64, state through each displacement slot
+    n_cells: int
+    place_id: np.ndarray         #: (n_cells,) int64, index into place_names or -1
+    choice_cells: np.ndarray     #: (n_cells,) bool, cells whose decisions are events
+
+
+class Movers(NamedTuple):
+    """The moving obstacles: their tracks and their state (mutated by :func:`advance_movers`)."""
+
+    origin: np.ndarray   #: (m, 2) int64, top-left cell at the track's start
+    unit: np.ndarray     #: (m, 2) int64, unit step along the track
+    length: np.ndarray   #: (m,) int64, track length in cells
+    size: np.ndarray     #: (m, 2) int64, block width and height
+    speed: np.ndarray    #: (m,) float64, cells per step
+    off: np.ndarray      #: (m,) int64, current offset along the track
+    dir: np.ndarray      #: (m,) int64, current direction (+1 or -1)
+    acc: np.ndarray      #: (m,) float64, accumulated fractional motion
+    occ: np.ndarray      #: (height, width) int64, how many blocks cover each cell
+
+
+class Rewards(NamedTuple):
+    """Per-goal reward tables and the reward parameters (:class:`~hcvstr.params.RewardParams`)."""
+
+    phi: np.ndarray          #: (n_goals, n_cells) Gaussian goal-distance term
+    terminal_r: np.ndarray   #: (n_goals, n_cells) reward on entering a terminal cell, else NaN
+    r_obs: float
+    r_0: float
+    potential: bool          #: reward_form == "potential"
+    shaping_gamma: float
+    max_steps: int
+
+
+# ----------------------------------------------------------------------------------------------
 # Compiled step functions (shared by the agents' episode loop and GridWorld.step)
 # ----------------------------------------------------------------------------------------------
 
@@ -378,20 +426,64 @@ def resolve_move(cell, a, cell_x, cell_y, cell_of, occ):
 
 
 @njit(cache=True, inline="always")
-def step_reward(cell, new_cell, collided, phi, terminal_r, r_obs, r_0, potential, shaping_gamma):
+def step_reward(cell, new_cell, collided, rewards, g):
     """Reward of one move and whether it ends the episode: ``(r, done)``.
 
-    ``terminal_r[c]`` is the reward for entering a terminal cell (NaN elsewhere); ``phi`` is the
-    Gaussian goal-distance term λ·exp(−d²/2σ²) per cell.
+    ``rewards.terminal_r[g, c]`` is the reward for entering a terminal cell (NaN elsewhere) under
+    goal table row ``g``; ``rewards.phi[g]`` is the Gaussian goal-distance term λ·exp(−d²/2σ²)
+    per cell.
     """
     if collided:
-        return r_obs, False
-    tr = terminal_r[new_cell]
+        return rewards.r_obs, False
+    tr = rewards.terminal_r[g, new_cell]
     if not np.isnan(tr):
         return tr, True
-    if potential:
-        return r_0 + shaping_gamma * phi[new_cell] - phi[cell], False
-    return r_0 + phi[new_cell], False
+    phi = rewards.phi
+    if rewards.potential:
+        return rewards.r_0 + rewards.shaping_gamma * phi[g, new_cell] - phi[g, cell], False
+    return rewards.r_0 + phi[g, new_cell], False
+
+
+@njit(cache=True, inline="always")
+def world_step(maze, movers, rewards, g, cell, a, allowed):
+    """One time step of the world: the movers move, the robot's move is resolved, the reward.
+
+    The one step function of the package: the agents' compiled episode loop and
+    :meth:`GridWorld.step` (the Gymnasium adapter) both call it.
+
+    Parameters
+    ----------
+    maze : Maze
+        The static maze.
+    movers : Movers
+        The moving obstacles (their state is advanced in place).
+    rewards : Rewards
+        Goal tables and reward parameters; ``g`` selects the goal table row.
+    g : int
+        Row of ``rewards.phi`` and ``rewards.terminal_r``.
+    cell, a : int
+        The robot's cell and its action.
+    allowed : bool
+        Whether ``a`` was choosable at decision time (before the movers moved); an action that
+        was not is a collision (the agents only ever take choosable actions).
+
+    Returns
+    -------
+    new_cell : int
+    collided : bool
+    r : float
+    done : bool
+    """
+    if movers.length.shape[0] > 0:
+        advance_movers(movers.origin, movers.unit, movers.length, movers.size, movers.speed,
+                       movers.off, movers.dir, movers.acc, movers.occ, maze.cell_x[cell],
+                       maze.cell_y[cell])
+    if allowed:
+        new_cell, hit = resolve_move(cell, a, maze.cell_x, maze.cell_y, maze.cell_of, movers.occ)
+    else:
+        new_cell, hit = cell, True
+    r, done = step_reward(cell, new_cell, hit, rewards, g)
+    return new_cell, hit, r, done
 
 
 # ----------------------------------------------------------------------------------------------
@@ -481,9 +573,11 @@ class GridWorld:
         self._init_movers([m if isinstance(m, Mover) else
                            Mover.from_mapping(m, source=f"{source}: maze.movers[{i}]")
                            for i, m in enumerate(movers)], source)
+        self.maze = Maze(self.cell_x, self.cell_y, self.cell_of, self.choosable_cell, self.succ,
+                         self.n_cells, self.place_id, self.choice_cells)
         self._robot_cell = self.start_cell
         self._context = 0
-        self._goal_arrays = None
+        self._rewards: Rewards | None = None
         self._t = 0
 
     # -- construction ---------------------------------------------------------------------------
@@ -580,6 +674,14 @@ class GridWorld:
             w, h = self.mv_size[i]
             self.occ[y:y + h, x:x + w] += 1
 
+    def mover_state(self) -> Movers:
+        """The moving obstacles' tracks and current state, as the compiled step reads them.
+
+        The arrays are the world's own: stepping with them advances the world's movers.
+        """
+        return Movers(self.mv_origin, self.mv_unit, self.mv_len, self.mv_size, self.mv_speed,
+                      self.mv_off, self.mv_dir, self.mv_acc, self.occ)
+
     def mover_positions(self) -> np.ndarray:
         """Top-left ``(x, y)`` of each moving obstacle now, shape (n_movers, 2)."""
         return self.mv_origin + self.mv_off[:, None] * self.mv_unit
@@ -652,6 +754,62 @@ class GridWorld:
         terminal_r[g] = rp.r_goal
         return phi, terminal_r
 
+    def reward_tables(self, phi: np.ndarray, terminal_r: np.ndarray) -> Rewards:
+        """The compiled step's :class:`Rewards`: goal tables (rows of :meth:`goal_arrays`)."""
+        rp = self.rewards
+        return Rewards(np.ascontiguousarray(phi, dtype=np.float64).reshape(-1, self.n_cells),
+                       np.ascontiguousarray(terminal_r, dtype=np.float64).reshape(-1, self.n_cells),
+                       float(rp.r_obs), float(rp.r_0), rp.reward_form == "potential",
+                       float(rp.shaping_gamma), int(rp.max_steps))
+
+    def check_episode(self, goal: str | int, start: str | int = "S", context: int = 0,
+                      terminals: Sequence[str | int] | None = None, *, where: str = ""
+                      ) -> tuple[int, int, tuple[int, ...]]:
+        """Validate one episode's goal, start, context and terminals; return their cells.
+
+        The one validation routine of episode set-up (:meth:`reset`, :meth:`Rat.run
+        <hcvstr.rat.Rat.run>`, the Gymnasium adapter).
+
+        Parameters
+        ----------
+        goal, start : place name, cell or (x, y)
+            The rewarded place and the start.
+        context : int
+            Cue context, in ``0 .. n_contexts - 1``.
+        terminals : sequence of places, optional
+            Further places that end the episode unrewarded.
+        where : str
+            Prefix of error messages (e.g. ``"episode 3: "``).
+
+        Returns
+        -------
+        goal_cell, start_cell : int
+        terminal_cells : tuple of int
+
+        Raises
+        ------
+        ConfigError
+            For an unknown place, a context out of range, a start that is the goal, or a start
+            on a moving obstacle's track.
+        """
+        if isinstance(context, bool) or not isinstance(context, (int, np.integer)) \
+                or not 0 <= context < self.n_contexts:
+            raise ConfigError(f"{where}context: expected an integer in 0..{self.n_contexts - 1},"
+                              f" got {context!r}")
+        try:
+            g = self.cell(goal)
+            c = self.cell(start)
+            terms = tuple(self.cell(t) for t in terminals or ())
+        except ConfigError as err:
+            raise ConfigError(f"{where}{err}") from None
+        if c == g:
+            raise ConfigError(f"{where}start {start!r} is the goal {goal!r}; the goal is "
+                              "rewarded on entering it, so it cannot be the start")
+        if self.track_cells[c]:
+            raise ConfigError(f"{where}start {start!r} lies on a moving obstacle's track; start "
+                              "episodes off the tracks")
+        return g, c, terms
+
     # -- the true model ----------------------------------------------------------------------------
     def transition_table(self) -> tuple[np.ndarray, np.ndarray]:
         """The true transition table of the static world (moving obstacles absent).
@@ -681,24 +839,16 @@ class GridWorld:
     # -- Python-level stepping (Gymnasium adapter, tests) ------------------------------------------
     def reset(self, *, goal: str | int, start: str | int = "S", context: int = 0,
               terminals: Sequence[str | int] | None = None) -> int:
-        """Place the robot for a new episode and return its state (movers keep their clock)."""
-        if not 0 <= context < self.n_contexts:
-            raise ConfigError(f"context {context} outside 0..{self.n_contexts - 1}")
-        self._goal_arrays = self.goal_arrays(goal, terminals)
-        self._robot_cell = self.check_start(start, goal)
-        self._context = context
-        self._t = 0
-        return self.state(self._robot_cell, context)
+        """Place the robot for a new episode and return its state (movers keep their clock).
 
-    def check_start(self, start: str | int, goal: str | int) -> int:
-        """Cell of ``start``, refusing a start on the goal or under a moving obstacle."""
-        c = self.cell(start)
-        if c == self.cell(goal):
-            raise ConfigError(f"start {start!r} is the goal; the goal is rewarded on entering it")
-        if self.track_cells[c]:
-            raise ConfigError(f"start {start!r} lies on a moving obstacle's track; start "
-                              "episodes off the tracks")
-        return c
+        Raises ConfigError as :meth:`check_episode` does.
+        """
+        g, c, terms = self.check_episode(goal, start, context, terminals)
+        self._rewards = self.reward_tables(*self.goal_arrays(g, terms))
+        self._robot_cell = c
+        self._context = int(context)
+        self._t = 0
+        return self.state(c, self._context)
 
     @property
     def robot_cell(self) -> int:
@@ -719,27 +869,17 @@ class GridWorld:
         ``collided``, ``cell``, ``xy`` and ``action_mask`` (for the next decision). An action that
         is not choosable is treated as a collision.
         """
-        if self._goal_arrays is None:
+        if self._rewards is None:
             raise RuntimeError("call reset() before step()")
         a = int(action)
         if not 0 <= a < 8:
             raise ValueError(f"action {action!r} outside 0..7 ({', '.join(ACTIONS)})")
-        cell = self._robot_cell
-        allowed = self.action_mask()
-        advance_movers(self.mv_origin, self.mv_unit, self.mv_len, self.mv_size, self.mv_speed,
-                       self.mv_off, self.mv_dir, self.mv_acc, self.occ,
-                       self.cell_x[cell], self.cell_y[cell])
-        if allowed[a]:
-            new, hit = resolve_move(cell, a, self.cell_x, self.cell_y, self.cell_of, self.occ)
-        else:
-            new, hit = cell, True
-        rp = self.rewards
-        phi, terminal_r = self._goal_arrays
-        r, done = step_reward(cell, new, hit, phi, terminal_r, rp.r_obs, rp.r_0,
-                              rp.reward_form == "potential", rp.shaping_gamma)
+        allowed = bool(self.action_mask()[a])
+        new, hit, r, done = world_step(self.maze, self.mover_state(), self._rewards, 0,
+                                       self._robot_cell, a, allowed)
         self._robot_cell = int(new)
         self._t += 1
-        truncated = (not done) and self._t >= rp.max_steps
+        truncated = (not done) and self._t >= self._rewards.max_steps
         info = {"collided": bool(hit), "cell": int(new),
                 "xy": (int(self.cell_x[new]), int(self.cell_y[new])),
                 "action_mask": self.action_mask()}

@@ -304,3 +304,69 @@ def test_bad_reset_and_step_calls():
         env.step(-1)
     with pytest.raises(ValueError, match="0..7"):
         env.step(8)
+
+
+# -- the adapter and the agents share one world step ----------------------------------------------
+
+# A room with two places and a 2×2 block crossing between them and the start.
+CROSSING = """\
+#########
+#A.....B#
+#.......#
+#.......#
+#.......#
+#...S...#
+#########"""
+CROSSING_MOVER = [{"size": [2, 2], "track": [[1, 2], [6, 2]], "speed": 0.5}]
+
+
+@pytest.mark.parametrize("preset", ["vte-dyna-q", "no-sweep", "sarsa"])
+@pytest.mark.parametrize("movers", [[], CROSSING_MOVER], ids=["static", "movers"])
+def test_a_rats_recorded_trace_replays_exactly_through_gymnasium(movers, preset):
+    from hcvstr import GridWorld, Rat
+
+    rewards = {"max_steps": 40}
+    world = GridWorld(CROSSING, rewards=rewards, movers=movers)
+    rat = Rat(world, preset, rng=np.random.default_rng(5))
+    n = 12
+    hist = rat.run(["A"] * n, epsilons=[0.8] * n, terminals=[["B"]] * n, record=range(n))
+    env = gymnasium.make(ENV_ID, layout=CROSSING, goal="A", terminals=["B"], movers=movers,
+                         **rewards)
+    ends = {world.places["A"], world.places["B"]}
+    n_steps = n_collisions = 0
+    for k in range(n):
+        tr = hist.traces[k]
+        steps = int(hist.episodes["steps"][k])
+        end_cell = int(hist.episodes["end_cell"][k])
+        obs, _ = env.reset(seed=0) if k == 0 else env.reset()    # the movers keep their clock
+        assert obs == tr["state"][0]
+        cells = np.append(tr["cell"][1:], end_cell)
+        for t in range(steps):
+            obs, r, terminated, truncated, info = env.step(int(tr["action"][t]))
+            assert info["cell"] == cells[t] and obs == cells[t]
+            assert r == tr["reward"][t]                                   # bit for bit
+            assert info["collided"] == tr["collided"][t]
+            last = t == steps - 1
+            assert terminated == (last and end_cell in ends)
+            assert truncated == (last and end_cell not in ends)
+        n_steps += steps
+        n_collisions += int(tr["collided"].sum())
+    assert n_steps > 50                                        # the replay tested something
+    assert n_collisions > 0 or preset == "vte-dyna-q"          # (certain sweeps never collide)
+
+
+def test_documented_reward_defaults_are_the_parameters_defaults():
+    from dataclasses import fields
+
+    from hcvstr import RewardParams
+
+    doc = GridMazeEnv.__doc__
+    for f in fields(RewardParams):
+        default = ("optional" if f.default is None else
+                   f'default="{f.default}"' if isinstance(f.default, str) else
+                   f"default={f.default!r}")
+        assert f"    {f.name} : " in doc
+        line = next(ln for ln in doc.splitlines() if ln.startswith(f"    {f.name} : "))
+        assert line.endswith(default), line
+        assert getattr(GridMazeEnv.__init__, "__kwdefaults__")[f.name] == f.default
+    assert 'default="potential"' in doc and 'default="gaussian"' not in doc

@@ -282,7 +282,9 @@ def test_returning_to_the_start_place_is_not_the_trials_choice():
     hist = rat.run(["W"] * n, epsilons=[0.5] * n, starts=["N"] * n, terminals=[["E"]] * n)
     assert "N" not in hist.choices
     for choice, reached in zip(hist.choices, hist.episodes["reached_goal"], strict=True):
-        assert choice == ("W" if reached else choice)
+        # W and E both end the trial; N is the start: the first place entered is the one it ended
+        assert choice == "W" if reached else choice in ("E", None)
+    assert "W" in hist.choices and "E" in hist.choices
 
 
 def test_a_start_on_a_moving_obstacles_track_is_refused():
