@@ -118,32 +118,38 @@ def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
 
 
 @njit(cache=True, inline="always")
-def learn(Q, succ, model, rule, s, a, r, done, s2, alpha, gamma):
+def learn(Q, s, a, r, done, s2, succ, counts, total, best_slot, multi, done_m, st):
     """The TD update of one real step (s, a, r, s'); returns True when it is deferred (SARSA).
 
-    - SARSA, s' not terminal: deferred, the target needs the next action (:func:`complete_sarsa`);
+    - SARSA (``st.rule``), s' not terminal: deferred, the target needs the next action
+      (:func:`complete_sarsa`);
     - model-based (``RULE_EXPECTED``) where the model has seen more than one outcome of (s, a):
       ``r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')``; with a single outcome seen this equals the
       sample backup below, which is used;
     - otherwise ``r`` at a terminal s', else ``r + γ·max_a' Q(s', a')``.
+
+    ``counts, total, best_slot, multi, done_m`` are the hippocampal model's (fields of
+    :class:`~hcvstr.hippocampus.Model`); ``st`` the :class:`~hcvstr.params.Settings` (``rule``,
+    ``alpha``, ``gamma``).
     """
+    rule = st.rule
     if rule == RULE_SARSA and not done:
         return True
-    if rule == RULE_EXPECTED and model.multi[s, a]:
-        target = r + gamma * expected_max_next(s, a, model.counts, model.total, model.best_slot,
-                                               model.multi, model.done, succ, Q)
-        td_update(Q, s, a, target, alpha)
+    if rule == RULE_EXPECTED and multi[s, a]:
+        target = r + st.gamma * expected_max_next(s, a, counts, total, best_slot, multi, done_m,
+                                                  succ, Q)
+        td_update(Q, s, a, target, st.alpha)
     elif done:
-        td_update(Q, s, a, r, alpha)
+        td_update(Q, s, a, r, st.alpha)
     else:
-        td_update(Q, s, a, r + gamma * max_q(Q, s2), alpha)
+        td_update(Q, s, a, r + st.gamma * max_q(Q, s2), st.alpha)
     return False
 
 
 @njit(cache=True, inline="always")
-def complete_sarsa(Q, s, a, r, s2, a2, alpha, gamma):
+def complete_sarsa(Q, s, a, r, s2, a2, st):
     """SARSA's deferred update of (s, a, r) once the next action a' at s' is chosen."""
-    td_update(Q, s, a, r + gamma * Q[s2, a2], alpha)
+    td_update(Q, s, a, r + st.gamma * Q[s2, a2], st.alpha)
 
 
 @njit(cache=True, inline="always")

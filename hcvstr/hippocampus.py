@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 # hcvstr
-from .dorsal_striatum import (
+from .dorsal_striatum import (  # noqa: F401  (expected_max_next: the model's expectation)
     expected_max_next,
     initial_values,
     max_q,
@@ -42,6 +42,7 @@ from .dorsal_striatum import (
     row_pick_tied,
     td_update,
 )
+from .params import Settings
 from .ventral_striatum import certainty, certainty_bound, sweep_should_stop
 from .worlds import REVERSE, GridWorld
 
@@ -51,7 +52,6 @@ __all__ = [
     "SUCCESSOR_MOST_PROBABLE",
     "SUCCESSOR_SAMPLE",
     "encode",
-    "model_update",
     "sample_slot",
     "expected_max_next",
     "replay",
@@ -81,14 +81,19 @@ class Model(NamedTuple):
 # ----------------------------------------------------------------------------------------------
 
 @njit(cache=True, inline="always")
-def model_update(s, a, k, r, done, counts, total, best_slot, multi, reward, done_m, r_hat,
-                 exp_pair, n_exp):
-    """Count one experienced transition (s, a) → slot k with reward r.
+def encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi, reward, done_m,
+           r_hat, exp_pair, n_exp, alive_cell):
+    """Encode one real transition (s, a) → slot k with reward r into the model.
 
-    Updates N(s,a,k), the most probable slot, the last reward and terminal flag of that outcome,
-    the model's expected reward r̂(s,a) = Σ_k P(k|s,a)·R(s,a,k), and appends (s, a) to the
-    experience store the first time it is seen.
+    The lesion gate first: a transition from or into a silenced place cell (``cell``,
+    ``new_cell`` the place cells of s and s'; ``alive_cell`` False) is never encoded (Algorithm 2,
+    lines 18–19, under a hippocampal lesion). Otherwise counts N(s,a,k), the most probable slot,
+    the last reward and terminal flag of that outcome, the model's expected reward
+    r̂(s,a) = Σ_k P(k|s,a)·R(s,a,k), and appends (s, a) to the experience store the first time
+    it is seen. The arrays are the fields of :class:`Model`.
     """
+    if not (alive_cell[cell] and alive_cell[new_cell]):
+        return
     if total[s, a] == 0:
         i = n_exp[0]
         exp_pair[i] = s * 8 + a
@@ -110,18 +115,6 @@ def model_update(s, a, k, r, done, counts, total, best_slot, multi, reward, done
             if counts[s, a, j] > 0:
                 acc += counts[s, a, j] * reward[s, a, j]
         r_hat[s, a] = acc / total[s, a]
-
-
-@njit(cache=True, inline="always")
-def encode(model, s, a, k, r, done, cell, new_cell):
-    """Encode one real transition, unless a silenced place cell is involved (the lesion gate).
-
-    ``cell`` and ``new_cell`` are the place cells of s and s'; a transition from or into a
-    silenced cell is never encoded (Algorithm 2, lines 18–19, under a hippocampal lesion).
-    """
-    if model.alive_cell[cell] and model.alive_cell[new_cell]:
-        model_update(s, a, k, r, done, model.counts, model.total, model.best_slot, model.multi,
-                     model.reward, model.done, model.r_hat, model.exp_pair, model.n_exp)
 
 
 @njit(cache=True, inline="always")
@@ -151,28 +144,26 @@ def sample_slot(s, a, counts, total, best_slot, u):
 
 
 @njit(cache=True, inline="always")
-def replay(n, Q, succ, model, alpha, gamma, rng):
+def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp, alpha,
+           gamma, rng):
     """Dyna planning: n Q-learning updates on uniformly drawn experienced (s, a) via the model.
 
     Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
     model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
-    simulated transition, for every preset.
+    simulated transition, for every preset. The arrays are the fields of :class:`Model`.
     """
-    m = model.n_exp[0]
+    m = n_exp[0]
     if m == 0:
         return
-    exp_pair = model.exp_pair
-    best_slot = model.best_slot
-    multi = model.multi
     for _ in range(n):
         p = exp_pair[int(rng.random() * m)]
         s = p >> 3
         a = p & 7
         k = best_slot[s, a]                        # re-live (s, a) in the model
         if multi[s, a]:
-            k = sample_slot(s, a, model.counts, model.total, best_slot, rng.random())
-        r = model.reward[s, a, k]
-        if model.done[s, a, k]:
+            k = sample_slot(s, a, counts, total, best_slot, rng.random())
+        r = reward[s, a, k]
+        if done_m[s, a, k]:
             target = r
         else:
             target = r + gamma * max_q(Q, succ[s, k])
@@ -180,8 +171,8 @@ def replay(n, Q, succ, model, alpha, gamma, rng):
 
 
 @njit(cache=True, inline="always")
-def sweep(s, valid_now, V, succ, model, mode, absorbing, lookahead, max_depth, depth_gamma, beta,
-          sweep_cert_thr, gate, vstr_on, rng, sums, branch):
+def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, st, rng, sums,
+          branch):
     """Algorithm 1's forward sweep from state ``s``.
 
     Parameters
@@ -196,8 +187,11 @@ def sweep(s, valid_now, V, succ, model, mode, absorbing, lookahead, max_depth, d
         the static action mask beyond depth 1.
     succ : ndarray of int64, shape (n_states, 9)
         State reached through each displacement slot (:attr:`GridWorld.succ`).
-    model : Model
-        The hippocampal model (see :class:`Hippocampus`).
+    counts, total, best_slot, multi, done_m, r_hat
+        The hippocampal model (fields of :class:`Model`).
+    st : Settings
+        The sweep reads ``mode``, ``absorbing``, ``lookahead``, ``max_depth``, ``depth_gamma``,
+        ``beta``, ``sweep_cert_thr``, ``gate`` and ``vstr_on``, described below.
     mode : int
         How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
     absorbing : bool
@@ -238,12 +232,15 @@ def sweep(s, valid_now, V, succ, model, mode, absorbing, lookahead, max_depth, d
     cert : float
         Certainty when the sweep stopped (NaN without ventral striatum).
     """
-    counts = model.counts
-    total = model.total
-    best_slot = model.best_slot
-    multi = model.multi
-    done_m = model.done
-    r_hat = model.r_hat
+    mode = st.mode
+    absorbing = st.absorbing
+    lookahead = st.lookahead
+    max_depth = st.max_depth
+    depth_gamma = st.depth_gamma
+    beta = st.beta
+    sweep_cert_thr = st.sweep_cert_thr
+    gate = st.gate
+    vstr_on = st.vstr_on
     cur = np.empty(8, dtype=np.int64)
     prev = np.empty(8, dtype=np.int64)
     held = np.full(8, np.nan)        # value an ended branch keeps adding (NaN: not ended)
@@ -400,7 +397,9 @@ class Hippocampus:
         """Encode one transition (a Python-level entry point; the episode loop is compiled)."""
         w = self.world
         k = int(np.nonzero(w.succ[s] == s_next)[0][0])
-        encode(self.model, s, a, k, float(r), bool(done), s % w.n_cells, s_next % w.n_cells)
+        encode(s, a, k, float(r), bool(done), s % w.n_cells, s_next % w.n_cells, self.counts,
+               self.total, self.best_slot, self.multi, self.reward, self.done, self.r_hat,
+               self.exp_pair, self.n_exp, self.alive_cell)
 
     def transition_probabilities(self, s: int, a: int) -> dict[int, float]:
         """P(s'|s,a) from the counts, as ``{s': p}`` (empty if (s, a) was never tried)."""
@@ -482,10 +481,15 @@ class Hippocampus:
         sums = np.zeros(8)
         branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
         mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
-        depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.model,
-                             mode, branch_end == "absorbing", value == "lookahead",
-                             max(max_depth, 1), depth_gamma, beta, sweep_cert_thr, gate,
-                             vstr_on, rng, sums, branch)
+        st = Settings(rule=0, sweeping=True, gate=bool(gate), vstr_on=bool(vstr_on),
+                      learn_q=True, mode=int(mode), absorbing=branch_end == "absorbing",
+                      lookahead=value == "lookahead", max_depth=int(max(max_depth, 1)),
+                      alpha=0.0, gamma=0.0, depth_gamma=float(depth_gamma), beta=float(beta),
+                      sweep_cert_thr=float(sweep_cert_thr), n_plan=0, plan_per_step=False,
+                      plan_per_episode=False, plan_after_goal=False)
+        depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
+                             self.total, self.best_slot, self.multi, self.done, self.r_hat, st,
+                             rng, sums, branch)
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 

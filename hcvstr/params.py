@@ -21,12 +21,13 @@ import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 __all__ = [
     "ConfigError",
     "AgentParams",
     "RewardParams",
+    "Settings",
     "from_mapping",
     "describe",
     "did_you_mean",
@@ -184,6 +185,34 @@ class RewardParams:
     def sigma_for(self, width: int, height: int) -> float:
         """σ for a maze of this size (``sigma`` or a third of the larger side)."""
         return float(self.sigma) if self.sigma is not None else max(width, height) / 3.0
+
+
+class Settings(NamedTuple):
+    """One rat's rule, switches and parameters, as the compiled code reads them.
+
+    Built by keyword (:meth:`hcvstr.rat.Rat._settings`) from the preset, the lesions and
+    :class:`AgentParams`, so that no two flags or floats can be swapped silently. Scalars only:
+    numba passes it into the hot loop's helpers for free.
+    """
+
+    rule: int                 #: RULE_Q, RULE_SARSA or RULE_EXPECTED (hcvstr.dorsal_striatum)
+    sweeping: bool            #: forward sweeps choose the action
+    gate: bool                #: certainty may stop the sweep and commit to its best branch
+    vstr_on: bool             #: a certainty signal exists (ventral striatum intact)
+    learn_q: bool             #: habit values are learned and replayed (dorsal striatum intact)
+    mode: int                 #: sweep successor: 0 most probable, 1 sampled (hcvstr.hippocampus)
+    absorbing: bool           #: sweep_branch_end == "absorbing"
+    lookahead: bool           #: sweep_value == "lookahead"
+    max_depth: int            #: Max_depth (>= 1)
+    alpha: float              #: α
+    gamma: float              #: γ of the TD targets
+    depth_gamma: float        #: γ of the sweep's depth discount
+    beta: float               #: softmax inverse temperature β
+    sweep_cert_thr: float     #: SweepCertThr
+    n_plan: int               #: replays per step taken
+    plan_per_step: bool       #: replay n_plan times after every step
+    plan_per_episode: bool    #: replay n_plan × steps after every episode
+    plan_after_goal: bool     #: ... only after an episode that reached the goal
 
 
 T = TypeVar("T")

@@ -58,7 +58,7 @@ from .hippocampus import (
     replay,
     sweep,
 )
-from .params import AgentParams, ConfigError, did_you_mean, from_mapping
+from .params import AgentParams, ConfigError, Settings, did_you_mean, from_mapping
 from .ventral_striatum import certainty, commits, deliberates
 from .worlds import (
     ACTION_SLOT,
@@ -176,32 +176,6 @@ class Values(NamedTuple):
     V: np.ndarray   #: (n_states, 8) values the decisions and sweeps read
 
 
-class Settings(NamedTuple):
-    """The rule, switches and parameters of one rat, as the compiled loop reads them.
-
-    Built by :meth:`Rat._settings` from the preset, the lesions and :class:`AgentParams`.
-    """
-
-    rule: int                 #: RULE_Q, RULE_SARSA or RULE_EXPECTED
-    sweeping: bool            #: forward sweeps choose the action
-    gate: bool                #: certainty may stop the sweep and commit to its best branch
-    vstr_on: bool             #: a certainty signal exists (ventral striatum intact)
-    learn_q: bool             #: habit values are learned and replayed (dorsal striatum intact)
-    mode: int                 #: sweep successor: SUCCESSOR_MOST_PROBABLE or SUCCESSOR_SAMPLE
-    absorbing: bool           #: sweep_branch_end == "absorbing"
-    lookahead: bool           #: sweep_value == "lookahead"
-    max_depth: int            #: Max_depth (>= 1)
-    alpha: float              #: α
-    gamma: float              #: γ of the TD targets
-    depth_gamma: float        #: γ of the sweep's depth discount
-    beta: float               #: softmax inverse temperature β
-    sweep_cert_thr: float     #: SweepCertThr
-    n_plan: int               #: replays per step (per-step) or per step taken (per-episode)
-    plan_per_step: bool
-    plan_per_episode: bool
-    plan_after_goal: bool
-
-
 class Recorder(NamedTuple):
     """Buffers the loop writes: the per-step record and the choice-point events."""
 
@@ -223,21 +197,21 @@ class Recorder(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _decide(s, cell, maze, movers, V, model, st, epsilon, rng, valid, sums, branch):
+def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, counts, total,
+            best_slot, multi, done_m, r_hat, st, epsilon, rng, valid, sums, branch):
     """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``.
 
     The areas combined: the choosable actions now (world), the forward sweep (hippocampus), its
     certainty (ventral striatum) and the decision rule (dorsal striatum).
     """
-    if movers.length.shape[0] > 0:
-        choosable_now(cell, maze.choosable_cell, maze.cell_x, maze.cell_y, movers.occ, valid)
+    if has_movers:
+        choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
     else:
         for i in range(8):
-            valid[i] = maze.choosable_cell[cell, i]
+            valid[i] = choosable_cell[cell, i]
     if st.sweeping:
-        depth, c1, c = sweep(s, valid, V, maze.succ, model, st.mode, st.absorbing, st.lookahead,
-                             st.max_depth, st.depth_gamma, st.beta, st.sweep_cert_thr, st.gate,
-                             st.vstr_on, rng, sums, branch)
+        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
+                             st, rng, sums, branch)
         a = choose(sums, valid, commits(c, st.gate, st.vstr_on, st.sweep_cert_thr), epsilon, rng)
         return a, depth, c1, c
     for i in range(8):
@@ -247,50 +221,40 @@ def _decide(s, cell, maze, movers, V, model, st, epsilon, rng, valid, sums, bran
 
 
 @njit(cache=True, inline="always")
-def _record_event(rec, i, t, cell, depth, c1, c, a, delib):
-    """Write decision i of the block's event buffers (a decision in a choice-point cell)."""
-    rec.ev_step[i] = t
-    rec.ev_cell[i] = cell
-    rec.ev_depth[i] = depth
-    rec.ev_certainty_first[i] = c1
-    rec.ev_certainty[i] = c
-    rec.ev_action[i] = a
-    rec.ev_vte[i] = delib
-
-
-@njit(cache=True, inline="always")
-def _record_decision(rec, t, s, a, depth, c1, c, branch, sweeping):
+def _record_decision(rec_state, rec_action, rec_depth, rec_cert1, rec_cert, rec_branch, t, s, a,
+                     depth, c1, c, branch, sweeping):
     """Write step t's decision to the per-step record."""
-    rec.state[t] = s
-    rec.action[t] = a
-    rec.depth[t] = depth
-    rec.certainty_first[t] = c1
-    rec.certainty[t] = c
-    out = rec.branch_states
+    rec_state[t] = s
+    rec_action[t] = a
+    rec_depth[t] = depth
+    rec_cert1[t] = c1
+    rec_cert[t] = c
     for i in range(8):
         for j in range(branch.shape[1]):
-            out[t, i, j] = branch[i, j] if sweeping else -1
+            rec_branch[t, i, j] = branch[i, j] if sweeping else -1
 
 
 @njit(cache=True)
-def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values, model, st,
-                epsilon, rng, record, rec, ev0, out):
+def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goal_cell, values,
+                model, st, epsilon, rng, record, rec, ev0, out):
     """Run one episode of one rat (Algorithm 2), mutating the rat's and the world's state.
 
     The loop per step: Algorithm 1 chooses the action (and SARSA's previous update, which waits
-    for it, is applied); the decision is recorded; the world steps (:func:`~hcvstr.worlds.
-    world_step`: the obstacles move, the robot's move is resolved and rewarded); the hippocampus
-    encodes the transition (:func:`~hcvstr.hippocampus.encode`, unless a silenced cell is
-    involved); the dorsal striatum learns (:func:`~hcvstr.dorsal_striatum.learn`); Dyna replays
-    if per-step (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps
-    replays follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
+    for it, is applied: :func:`~hcvstr.dorsal_striatum.complete_sarsa`); the decision is
+    recorded; the world steps (:func:`~hcvstr.worlds.world_step`: the obstacles move, the robot's
+    move is resolved and rewarded); the hippocampus encodes the transition
+    (:func:`~hcvstr.hippocampus.encode`, unless a silenced cell is involved); the dorsal striatum
+    learns (:func:`~hcvstr.dorsal_striatum.learn`); Dyna replays if per-step
+    (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps replays
+    follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
 
     Parameters
     ----------
     maze : Maze
     movers : Movers
     rewards : Rewards
-        Goal tables; ``g`` is this episode's row.
+    phi, terminal_r : ndarray, shape (n_cells,)
+        This episode's goal tables (:meth:`~hcvstr.worlds.GridWorld.goal_arrays`).
     start_cell, context, goal_cell : int
     values : Values
     model : Model
@@ -305,15 +269,40 @@ def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values
     ev0 : int
     out : ndarray, shape (N_SUMMARY,)
         Receives the summary (see ``S_*``).
+
+    Notes
+    -----
+    The named groups are unpacked once here: in numba's hot loop, passing a tuple of arrays to a
+    helper costs reference counting of every array in it at every call (measured: twice as slow
+    for SARSA), so the helpers take the arrays they read.
     """
-    Q = values.Q
-    V = values.V
-    succ = maze.succ
+    cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
+    mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
+    Q, V = values
+    counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell = model
+    rec_state = rec.state
+    rec_action = rec.action
+    rec_reward = rec.reward
+    rec_depth = rec.depth
+    rec_cert1 = rec.certainty_first
+    rec_cert = rec.certainty
+    rec_collided = rec.collided
+    rec_branch = rec.branch_states
+    ev_step = rec.ev_step
+    ev_cell = rec.ev_cell
+    ev_depth = rec.ev_depth
+    ev_cert1 = rec.ev_certainty_first
+    ev_cert = rec.ev_certainty
+    ev_action = rec.ev_action
+    ev_vte = rec.ev_vte
     max_steps = rewards.max_steps
+    alpha = st.alpha
+    gamma = st.gamma
+    has_movers = mv_len.shape[0] > 0
     valid = np.zeros(8, dtype=np.bool_)
     sums = np.zeros(8)
-    branch = np.full((8, rec.branch_states.shape[2]), -1, dtype=np.int64)
-    offset = context * maze.n_cells
+    branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
+    offset = context * n_cells
     cell = start_cell
     s = offset + cell
     ret = 0.0
@@ -335,10 +324,11 @@ def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values
         if t == max_steps and not pending:
             break
         # -- Algorithm 1: choose the action at s ---------------------------------------------------
-        a, depth, c1, c = _decide(s, cell, maze, movers, V, model, st, epsilon, rng, valid, sums,
-                                  branch)
+        a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
+                                  occ, counts, total, best_slot, multi, done_m, r_hat, st,
+                                  epsilon, rng, valid, sums, branch)
         if pending:
-            complete_sarsa(Q, ps, pa, pr, s, a, st.alpha, st.gamma)
+            complete_sarsa(Q, ps, pa, pr, s, a, st)
             pending = False
         if t == max_steps:
             break            # cut off: that decision only completed SARSA's last update
@@ -349,13 +339,23 @@ def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values
             n_cert += 1
         if delib:
             n_delib += 1
-        if maze.choice_cells[cell]:
-            _record_event(rec, ev0 + n_ev, t, cell, depth, c1, c, a, delib)
+        if choice_cells[cell]:     # an event (written here: a helper's array arguments cost)
+            i = ev0 + n_ev
+            ev_step[i] = t
+            ev_cell[i] = cell
+            ev_depth[i] = depth
+            ev_cert1[i] = c1
+            ev_cert[i] = c
+            ev_action[i] = a
+            ev_vte[i] = delib
             n_ev += 1
         if record:
-            _record_decision(rec, t, s, a, depth, c1, c, branch, st.sweeping)
+            _record_decision(rec_state, rec_action, rec_depth, rec_cert1, rec_cert, rec_branch,
+                             t, s, a, depth, c1, c, branch, st.sweeping)
         # -- the world: obstacles move, the move is resolved, the reward given ------------------
-        new_cell, hit, r, done = world_step(maze, movers, rewards, g, cell, a, valid[a])
+        new_cell, hit, r, done = world_step(cell, a, valid[a], cell_x, cell_y, cell_of,
+                                            mv_origin, mv_unit, mv_len, mv_size, mv_speed,
+                                            mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards)
         s2 = offset + new_cell
         k = STAY_SLOT if hit else ACTION_SLOT[a]
         ret += r
@@ -365,31 +365,33 @@ def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values
             path += _SQRT2
         else:
             path += 1.0
-        if (first_place < 0 and not hit and maze.place_id[new_cell] >= 0
-                and new_cell != start_cell):
-            first_place = maze.place_id[new_cell]     # entered: not bumped in, not the start
+        if first_place < 0 and not hit and place_id[new_cell] >= 0 and new_cell != start_cell:
+            first_place = place_id[new_cell]          # entered: not bumped in, not the start
         if record:
-            rec.reward[t] = r
-            rec.collided[t] = hit
+            rec_reward[t] = r
+            rec_collided[t] = hit
         steps = t + 1
         # -- hippocampus: encode the transition (the lesion gate is inside) --------------------
-        encode(model, s, a, k, r, done, cell, new_cell)
+        encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi, reward_m,
+               done_m, r_hat, exp_pair, n_exp, alive_cell)
         # -- dorsal striatum: learn ----------------------------------------------------------------
         if st.learn_q:
-            if learn(Q, succ, model, st.rule, s, a, r, done, s2, st.alpha, st.gamma):
+            if learn(Q, s, a, r, done, s2, succ, counts, total, best_slot, multi, done_m, st):
                 pending = True
                 ps = s
                 pa = a
                 pr = r
             if st.plan_per_step:
-                replay(st.n_plan, Q, succ, model, st.alpha, st.gamma, rng)
+                replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                       exp_pair, n_exp, alpha, gamma, rng)
         cell = new_cell
         s = s2
         if done:
             reached = new_cell == goal_cell
             break
     if st.learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
-        replay(st.n_plan * steps, Q, succ, model, st.alpha, st.gamma, rng)
+        replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+               exp_pair, n_exp, alpha, gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0
     out[S_RETURN] = ret
@@ -405,24 +407,25 @@ def run_episode(maze, movers, rewards, g, start_cell, context, goal_cell, values
 
 
 @njit(cache=True)
-def run_block(maze, movers, rewards, table, start_cells, contexts, goal_cells, values, model, st,
-              epsilons, rng, record, rec, summaries):
+def run_block(maze, movers, rewards, phi_tab, term_tab, table, start_cells, contexts, goal_cells,
+              values, model, st, epsilons, rng, record, rec, summaries):
     """Run consecutive episodes in one compiled call (see :func:`run_episode`).
 
     Episode e starts at ``start_cells[e]`` in context ``contexts[e]`` with the rewards of goal
-    table row ``table[e]`` and exploration ``epsilons[e]``; only the first episode is recorded
-    (when ``record``). Events are appended to the event buffers; the block stops early when they
-    could overflow. Returns ``(episodes run, events written)``; ``summaries[e]`` receives each
-    episode's summary vector.
+    table row ``table[e]`` (of ``phi_tab`` and ``term_tab``) and exploration ``epsilons[e]``;
+    only the first episode is recorded (when ``record``). Events are appended to the event
+    buffers; the block stops early when they could overflow. Returns ``(episodes run, events
+    written)``; ``summaries[e]`` receives each episode's summary vector.
     """
     n_ev = 0
     cap = rec.ev_step.shape[0]
     for e in range(start_cells.shape[0]):
         if n_ev + rewards.max_steps > cap:
             return e, n_ev
-        run_episode(maze, movers, rewards, table[e], start_cells[e], contexts[e], goal_cells[e],
-                    values, model, st, epsilons[e], rng, record and e == 0, rec, n_ev,
-                    summaries[e])
+        g = table[e]
+        run_episode(maze, movers, rewards, phi_tab[g], term_tab[g], start_cells[e], contexts[e],
+                    goal_cells[e], values, model, st, epsilons[e], rng, record and e == 0, rec,
+                    n_ev, summaries[e])
         n_ev += np.int64(summaries[e, S_N_EVENTS])
     return start_cells.shape[0], n_ev
 
@@ -675,7 +678,7 @@ class Rat:
             table[e] = keys.setdefault(key, len(keys))
         phi_tab = np.array([self._goal_cache[k][0] for k in keys]).reshape(len(keys), w.n_cells)
         term_tab = np.array([self._goal_cache[k][1] for k in keys]).reshape(len(keys), w.n_cells)
-        rewards = w.reward_tables(phi_tab, term_tab)
+        rewards = w.reward_rule()
         movers = w.mover_state()
         values = Values(self.Q, self.V)
         model = self.hippocampus.model
@@ -689,9 +692,10 @@ class Rat:
         while e < n:
             rec_now = e in recorded
             end = next((k for k in recorded if k > e), n)
-            done, n_ev = run_block(w.maze, movers, rewards, table[e:end], start_cells[e:end],
-                                   ctx[e:end], goal_cells[e:end], values, model, st, eps[e:end],
-                                   self.rng, rec_now, self._recorder, summaries[e:end])
+            done, n_ev = run_block(w.maze, movers, rewards, phi_tab, term_tab, table[e:end],
+                                   start_cells[e:end], ctx[e:end], goal_cells[e:end], values,
+                                   model, st, eps[e:end], self.rng, rec_now, self._recorder,
+                                   summaries[e:end])
             if n_ev:
                 chunk = {k: v[:n_ev].copy() for k, v in ev.items()}
                 per = summaries[e:e + done, S_N_EVENTS].astype(np.int64)

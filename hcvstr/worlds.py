@@ -317,10 +317,12 @@ class Movers(NamedTuple):
 
 
 class Rewards(NamedTuple):
-    """Per-goal reward tables and the reward parameters (:class:`~hcvstr.params.RewardParams`)."""
+    """The reward parameters (:class:`~hcvstr.params.RewardParams`) as compiled code reads them.
 
-    phi: np.ndarray          #: (n_goals, n_cells) Gaussian goal-distance term
-    terminal_r: np.ndarray   #: (n_goals, n_cells) reward on entering a terminal cell, else NaN
+    Scalars only; the per-goal tables (``phi``, ``terminal_r``, from :meth:`GridWorld.goal_arrays`)
+    are passed beside it.
+    """
+
     r_obs: float
     r_0: float
     potential: bool          #: reward_form == "potential"
@@ -426,63 +428,46 @@ def resolve_move(cell, a, cell_x, cell_y, cell_of, occ):
 
 
 @njit(cache=True, inline="always")
-def step_reward(cell, new_cell, collided, rewards, g):
+def step_reward(cell, new_cell, collided, phi, terminal_r, rewards):
     """Reward of one move and whether it ends the episode: ``(r, done)``.
 
-    ``rewards.terminal_r[g, c]`` is the reward for entering a terminal cell (NaN elsewhere) under
-    goal table row ``g``; ``rewards.phi[g]`` is the Gaussian goal-distance term λ·exp(−d²/2σ²)
-    per cell.
+    ``terminal_r[c]`` is the reward for entering a terminal cell (NaN elsewhere); ``phi`` is the
+    Gaussian goal-distance term λ·exp(−d²/2σ²) per cell; ``rewards`` a :class:`Rewards`.
     """
     if collided:
         return rewards.r_obs, False
-    tr = rewards.terminal_r[g, new_cell]
+    tr = terminal_r[new_cell]
     if not np.isnan(tr):
         return tr, True
-    phi = rewards.phi
     if rewards.potential:
-        return rewards.r_0 + rewards.shaping_gamma * phi[g, new_cell] - phi[g, cell], False
-    return rewards.r_0 + phi[g, new_cell], False
+        return rewards.r_0 + rewards.shaping_gamma * phi[new_cell] - phi[cell], False
+    return rewards.r_0 + phi[new_cell], False
 
 
 @njit(cache=True, inline="always")
-def world_step(maze, movers, rewards, g, cell, a, allowed):
+def world_step(cell, a, allowed, cell_x, cell_y, cell_of, mv_origin, mv_unit, mv_len, mv_size,
+               mv_speed, mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards):
     """One time step of the world: the movers move, the robot's move is resolved, the reward.
 
     The one step function of the package: the agents' compiled episode loop and
-    :meth:`GridWorld.step` (the Gymnasium adapter) both call it.
+    :meth:`GridWorld.step` (the Gymnasium adapter) both call it. The arrays are the fields of
+    :class:`Maze` and :class:`Movers` (passed one by one: in numba's hot loop a tuple of arrays
+    costs reference counting per call), ``phi`` and ``terminal_r`` one goal's rows of
+    :meth:`GridWorld.goal_arrays`, ``rewards`` a :class:`Rewards`.
 
-    Parameters
-    ----------
-    maze : Maze
-        The static maze.
-    movers : Movers
-        The moving obstacles (their state is advanced in place).
-    rewards : Rewards
-        Goal tables and reward parameters; ``g`` selects the goal table row.
-    g : int
-        Row of ``rewards.phi`` and ``rewards.terminal_r``.
-    cell, a : int
-        The robot's cell and its action.
-    allowed : bool
-        Whether ``a`` was choosable at decision time (before the movers moved); an action that
-        was not is a collision (the agents only ever take choosable actions).
+    ``allowed`` says whether ``a`` was choosable at decision time (before the movers moved); an
+    action that was not is a collision (the agents only ever take choosable actions).
 
-    Returns
-    -------
-    new_cell : int
-    collided : bool
-    r : float
-    done : bool
+    Returns ``(new_cell, collided, r, done)``.
     """
-    if movers.length.shape[0] > 0:
-        advance_movers(movers.origin, movers.unit, movers.length, movers.size, movers.speed,
-                       movers.off, movers.dir, movers.acc, movers.occ, maze.cell_x[cell],
-                       maze.cell_y[cell])
+    if mv_len.shape[0] > 0:
+        advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc,
+                       occ, cell_x[cell], cell_y[cell])
     if allowed:
-        new_cell, hit = resolve_move(cell, a, maze.cell_x, maze.cell_y, maze.cell_of, movers.occ)
+        new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
     else:
         new_cell, hit = cell, True
-    r, done = step_reward(cell, new_cell, hit, rewards, g)
+    r, done = step_reward(cell, new_cell, hit, phi, terminal_r, rewards)
     return new_cell, hit, r, done
 
 
@@ -577,7 +562,7 @@ class GridWorld:
                          self.n_cells, self.place_id, self.choice_cells)
         self._robot_cell = self.start_cell
         self._context = 0
-        self._rewards: Rewards | None = None
+        self._goal_arrays: tuple[np.ndarray, np.ndarray] | None = None
         self._t = 0
 
     # -- construction ---------------------------------------------------------------------------
@@ -754,12 +739,10 @@ class GridWorld:
         terminal_r[g] = rp.r_goal
         return phi, terminal_r
 
-    def reward_tables(self, phi: np.ndarray, terminal_r: np.ndarray) -> Rewards:
-        """The compiled step's :class:`Rewards`: goal tables (rows of :meth:`goal_arrays`)."""
+    def reward_rule(self) -> Rewards:
+        """The reward parameters as the compiled step reads them (:class:`Rewards`)."""
         rp = self.rewards
-        return Rewards(np.ascontiguousarray(phi, dtype=np.float64).reshape(-1, self.n_cells),
-                       np.ascontiguousarray(terminal_r, dtype=np.float64).reshape(-1, self.n_cells),
-                       float(rp.r_obs), float(rp.r_0), rp.reward_form == "potential",
+        return Rewards(float(rp.r_obs), float(rp.r_0), rp.reward_form == "potential",
                        float(rp.shaping_gamma), int(rp.max_steps))
 
     def check_episode(self, goal: str | int, start: str | int = "S", context: int = 0,
@@ -844,7 +827,7 @@ class GridWorld:
         Raises ConfigError as :meth:`check_episode` does.
         """
         g, c, terms = self.check_episode(goal, start, context, terminals)
-        self._rewards = self.reward_tables(*self.goal_arrays(g, terms))
+        self._goal_arrays = self.goal_arrays(g, terms)
         self._robot_cell = c
         self._context = int(context)
         self._t = 0
@@ -869,17 +852,20 @@ class GridWorld:
         ``collided``, ``cell``, ``xy`` and ``action_mask`` (for the next decision). An action that
         is not choosable is treated as a collision.
         """
-        if self._rewards is None:
+        if self._goal_arrays is None:
             raise RuntimeError("call reset() before step()")
         a = int(action)
         if not 0 <= a < 8:
             raise ValueError(f"action {action!r} outside 0..7 ({', '.join(ACTIONS)})")
         allowed = bool(self.action_mask()[a])
-        new, hit, r, done = world_step(self.maze, self.mover_state(), self._rewards, 0,
-                                       self._robot_cell, a, allowed)
+        phi, terminal_r = self._goal_arrays
+        new, hit, r, done = world_step(self._robot_cell, a, allowed, self.cell_x, self.cell_y,
+                                       self.cell_of, self.mv_origin, self.mv_unit, self.mv_len,
+                                       self.mv_size, self.mv_speed, self.mv_off, self.mv_dir,
+                                       self.mv_acc, self.occ, phi, terminal_r, self.reward_rule())
         self._robot_cell = int(new)
         self._t += 1
-        truncated = (not done) and self._t >= self._rewards.max_steps
+        truncated = (not done) and self._t >= self.rewards.max_steps
         info = {"collided": bool(hit), "cell": int(new),
                 "xy": (int(self.cell_x[new]), int(self.cell_y[new])),
                 "action_mask": self.action_mask()}

@@ -368,5 +368,5 @@ def test_documented_reward_defaults_are_the_parameters_defaults():
         assert f"    {f.name} : " in doc
         line = next(ln for ln in doc.splitlines() if ln.startswith(f"    {f.name} : "))
         assert line.endswith(default), line
-        assert getattr(GridMazeEnv.__init__, "__kwdefaults__")[f.name] == f.default
+        assert GridMazeEnv.__init__.__kwdefaults__[f.name] == f.default
     assert 'default="potential"' in doc and 'default="gaussian"' not in doc
