@@ -53,13 +53,28 @@ def _source_checkout_subpackages() -> None:
     An installed hcvstr (a wheel, or ``pip install -e .``, whose import finder follows the
     ``package-dir`` map of ``pyproject.toml``) ships ``analysis/`` and ``protocols/`` as
     ``hcvstr.analysis`` and ``hcvstr.protocols``. Run from a checkout with ``PYTHONPATH`` set to
-    it instead, only ``hcvstr/`` itself is found; adding the checkout's root to this package's
-    search path finds those two folders under the same names.
+    it instead, only ``hcvstr/`` itself would be found (or, worse, another checkout's editable
+    install); a finder for exactly those two names maps them to this checkout's folders, and
+    nothing else of the checkout becomes importable.
     """
     root = _Path(__file__).resolve().parents[1]
-    if ((root / "pyproject.toml").is_file() and (root / "analysis" / "__init__.py").is_file()
-            and (root / "protocols" / "__init__.py").is_file() and str(root) not in __path__):
-        __path__.append(str(root))
+    mapped = {"hcvstr.analysis": root / "analysis", "hcvstr.protocols": root / "protocols"}
+    if not ((root / "pyproject.toml").is_file()
+            and all((d / "__init__.py").is_file() for d in mapped.values())):
+        return
+    import importlib.abc
+    import importlib.util
+    import sys
+
+    class _CheckoutFinder(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            folder = mapped.get(name)
+            if folder is None:
+                return None
+            return importlib.util.spec_from_file_location(
+                name, folder / "__init__.py", submodule_search_locations=[str(folder)])
+
+    sys.meta_path.insert(0, _CheckoutFinder())
 
 
 _source_checkout_subpackages()
