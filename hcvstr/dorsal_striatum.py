@@ -36,6 +36,8 @@ __all__ = [
     "RULE_EXPECTED",
     "choose",
     "complete_sarsa",
+    "learn_model_based",
+    "uses_model_backup",
     "epsilon_at",
     "expected_max_next",
     "initial_values",
@@ -118,32 +120,48 @@ def expected_max_next(s, a, counts, total, best_slot, multi, done_m, succ, Q):
 
 
 @njit(cache=True, inline="always")
-def learn(Q, s, a, r, done, s2, succ, counts, total, best_slot, multi, done_m, st):
-    """The TD update of one real step (s, a, r, s'); returns True when it is deferred (SARSA).
+def uses_model_backup(s, a, multi, st):
+    """Whether the real step (s, a) is learnt by :func:`learn_model_based`, not :func:`learn`.
+
+    So under the model-based rule (``RULE_EXPECTED``) where the hippocampal model has seen more
+    than one outcome of (s, a); with a single outcome seen the model-based backup equals the
+    sample backup of :func:`learn`, which is used.
+    """
+    return st.rule == RULE_EXPECTED and multi[s, a]
+
+
+@njit(cache=True, inline="always")
+def learn(Q, s, a, r, done, s2, st):
+    """The sample TD update of one real step (s, a, r, s'); returns True when it is deferred.
 
     - SARSA (``st.rule``), s' not terminal: deferred, the target needs the next action
       (:func:`complete_sarsa`);
-    - model-based (``RULE_EXPECTED``) where the model has seen more than one outcome of (s, a):
-      ``r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')``; with a single outcome seen this equals the
-      sample backup below, which is used;
     - otherwise ``r`` at a terminal s', else ``r + γ·max_a' Q(s', a')``.
 
-    ``counts, total, best_slot, multi, done_m`` are the hippocampal model's (fields of
-    :class:`~hcvstr.hippocampus.Model`); ``st`` the :class:`~hcvstr.params.Settings` (``rule``,
-    ``alpha``, ``gamma``).
+    Where :func:`uses_model_backup` says so, :func:`learn_model_based` is used instead. ``st`` is
+    the :class:`~hcvstr.params.Settings` (``rule``, ``alpha``, ``gamma``). Only ``Q`` is an array
+    argument: in numba's hot loop each array passed into a branching inlined helper costs
+    reference counting.
     """
-    rule = st.rule
-    if rule == RULE_SARSA and not done:
+    if st.rule == RULE_SARSA and not done:
         return True
-    if rule == RULE_EXPECTED and multi[s, a]:
-        target = r + st.gamma * expected_max_next(s, a, counts, total, best_slot, multi, done_m,
-                                                  succ, Q)
-        td_update(Q, s, a, target, st.alpha)
-    elif done:
+    if done:
         td_update(Q, s, a, r, st.alpha)
     else:
         td_update(Q, s, a, r + st.gamma * max_q(Q, s2), st.alpha)
     return False
+
+
+@njit(cache=True, inline="always")
+def learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi, done_m, st):
+    """The model-based TD update ``r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')`` of one real step.
+
+    ``counts, total, best_slot, multi, done_m`` are the hippocampal model's (fields of
+    :class:`~hcvstr.hippocampus.Model`).
+    """
+    target = r + st.gamma * expected_max_next(s, a, counts, total, best_slot, multi, done_m,
+                                              succ, Q)
+    td_update(Q, s, a, target, st.alpha)
 
 
 @njit(cache=True, inline="always")

@@ -49,6 +49,8 @@ from .dorsal_striatum import (
     epsilon_at,
     initial_values,
     learn,
+    learn_model_based,
+    uses_model_backup,
 )
 from .hippocampus import (
     SUCCESSOR_MOST_PROBABLE,
@@ -353,7 +355,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
             _record_decision(rec_state, rec_action, rec_depth, rec_cert1, rec_cert, rec_branch,
                              t, s, a, depth, c1, c, branch, st.sweeping)
         # -- the world: obstacles move, the move is resolved, the reward given ------------------
-        new_cell, hit, r, done = world_step(cell, a, valid[a], cell_x, cell_y, cell_of,
+        new_cell, hit, r, done = world_step(cell, a, cell_x, cell_y, cell_of,
                                             mv_origin, mv_unit, mv_len, mv_size, mv_speed,
                                             mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards)
         s2 = offset + new_cell
@@ -376,7 +378,9 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
                done_m, r_hat, exp_pair, n_exp, alive_cell)
         # -- dorsal striatum: learn ----------------------------------------------------------------
         if st.learn_q:
-            if learn(Q, s, a, r, done, s2, succ, counts, total, best_slot, multi, done_m, st):
+            if uses_model_backup(s, a, multi, st):
+                learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi, done_m, st)
+            elif learn(Q, s, a, r, done, s2, st):
                 pending = True
                 ps = s
                 pa = a

@@ -57,6 +57,7 @@ __all__ = [
     "Movers",
     "Rewards",
     "world_step",
+    "blocked_step",
 ]
 
 #: Action names in index order.
@@ -445,8 +446,8 @@ def step_reward(cell, new_cell, collided, phi, terminal_r, rewards):
 
 
 @njit(cache=True, inline="always")
-def world_step(cell, a, allowed, cell_x, cell_y, cell_of, mv_origin, mv_unit, mv_len, mv_size,
-               mv_speed, mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards):
+def world_step(cell, a, cell_x, cell_y, cell_of, mv_origin, mv_unit, mv_len, mv_size, mv_speed,
+               mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards):
     """One time step of the world: the movers move, the robot's move is resolved, the reward.
 
     The one step function of the package: the agents' compiled episode loop and
@@ -455,20 +456,29 @@ def world_step(cell, a, allowed, cell_x, cell_y, cell_of, mv_origin, mv_unit, mv
     costs reference counting per call), ``phi`` and ``terminal_r`` one goal's rows of
     :meth:`GridWorld.goal_arrays`, ``rewards`` a :class:`Rewards`.
 
-    ``allowed`` says whether ``a`` was choosable at decision time (before the movers moved); an
-    action that was not is a collision (the agents only ever take choosable actions).
+    ``a`` was choosable at decision time (before the movers moved), as the agents' actions always
+    are; :func:`blocked_step` is the step of an action that was not. (No branch on it here: in
+    numba's hot loop every branch of an inlined helper that takes arrays costs reference counting.)
 
     Returns ``(new_cell, collided, r, done)``.
     """
-    if mv_len.shape[0] > 0:
-        advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc,
-                       occ, cell_x[cell], cell_y[cell])
-    if allowed:
-        new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
-    else:
-        new_cell, hit = cell, True
+    advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+                   cell_x[cell], cell_y[cell])
+    new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
     r, done = step_reward(cell, new_cell, hit, phi, terminal_r, rewards)
     return new_cell, hit, r, done
+
+
+@njit(cache=True)
+def blocked_step(cell, cell_x, cell_y, mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off,
+                 mv_dir, mv_acc, occ, phi, terminal_r, rewards):
+    """:func:`world_step` of an action that was not choosable: the movers move, the robot collides.
+
+    Returns ``(r, done)`` (the robot stays in ``cell``).
+    """
+    advance_movers(mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ,
+                   cell_x[cell], cell_y[cell])
+    return step_reward(cell, cell, True, phi, terminal_r, rewards)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -859,10 +869,14 @@ class GridWorld:
             raise ValueError(f"action {action!r} outside 0..7 ({', '.join(ACTIONS)})")
         allowed = bool(self.action_mask()[a])
         phi, terminal_r = self._goal_arrays
-        new, hit, r, done = world_step(self._robot_cell, a, allowed, self.cell_x, self.cell_y,
-                                       self.cell_of, self.mv_origin, self.mv_unit, self.mv_len,
-                                       self.mv_size, self.mv_speed, self.mv_off, self.mv_dir,
-                                       self.mv_acc, self.occ, phi, terminal_r, self.reward_rule())
+        args = (self.cell_x, self.cell_y, self.cell_of, self.mv_origin, self.mv_unit,
+                self.mv_len, self.mv_size, self.mv_speed, self.mv_off, self.mv_dir, self.mv_acc,
+                self.occ, phi, terminal_r, self.reward_rule())
+        if allowed:
+            new, hit, r, done = world_step(self._robot_cell, a, *args)
+        else:
+            new, hit = self._robot_cell, True
+            r, done = blocked_step(self._robot_cell, *args[:2], *args[3:])
         self._robot_cell = int(new)
         self._t += 1
         truncated = (not done) and self._t >= self.rewards.max_steps
