@@ -143,13 +143,10 @@ def learn(Q, s, a, r, done, s2, st):
     argument: in numba's hot loop each array passed into a branching inlined helper costs
     reference counting.
     """
-    if st.rule == RULE_SARSA and not done:
-        return True
-    if done:
-        td_update(Q, s, a, r, st.alpha)
-    else:
-        td_update(Q, s, a, r + st.gamma * max_q(Q, s2), st.alpha)
-    return False
+    defer = st.rule == RULE_SARSA and not done
+    if not defer:
+        td_update(Q, s, a, r if done else r + st.gamma * max_q(Q, s2), st.alpha)
+    return defer
 
 
 @njit(cache=True, inline="always")
