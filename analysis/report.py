@@ -140,7 +140,7 @@ def _step_learning(ds, t, r: _Report) -> str:
     fig, _ = figures.learning_curves(t, measure="path_length", window=w)
     smooth = f", moving average over {w} episodes" if w > 1 else ""
     return r.figure(fig, "learning_curves", "Learning curves",
-                    f"Path length per episode, mean over rats with 95 % CI band{smooth}; "
+                    f"Path length per episode, mean over rats with 95 % bootstrap CI band{smooth}; "
                     "phases shaded, goal switches dashed.")
 
 
@@ -152,14 +152,14 @@ def _step_accuracy(ds, t, r: _Report) -> str:
     fig, _ = figures.learning_curves(t, measure="correct", window=w)
     return r.figure(fig, "accuracy_curves", "Accuracy",
                     f"Proportion correct (first place entered = goal), moving average over {w} "
-                    "trials within each rat, mean over rats with 95 % CI band.")
+                    "trials within each rat, mean over rats with 95 % bootstrap CI band.")
 
 
 def _step_sweeps(ds, t, r: _Report) -> str:
     fig, _ = figures.sweep_certainty(t, window=_window(t))
     return r.figure(fig, "sweep_certainty", "Sweep depth and certainty",
-                    "Mean forward-sweep depth and decision certainty per episode (95 % CI over "
-                    "rats); goal switches dashed.")
+                    "Mean forward-sweep depth and decision certainty per episode (95 % "
+                    "bootstrap CI band over rats); goal switches dashed.")
 
 
 def _step_vte(ds, t, r: _Report) -> str:
@@ -171,7 +171,7 @@ def _step_vte(ds, t, r: _Report) -> str:
     return r.figure(fig, "vte_by_group", "VTE before and after discovery",
                     "VTE decisions per trial (choice-point decisions whose certainty after depth "
                     "1 was below threshold), pre- vs post-discovery within each reward block; "
-                    "bars: mean over rats (95 % CI), points: rats.")
+                    "bars: mean over rats (95 % bootstrap CI), points: rats.")
 
 
 def _need_switch(t: pd.DataFrame) -> None:
@@ -185,7 +185,7 @@ def _step_vte_switch(ds, t, r: _Report) -> str:
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="around_switch")
     return r.figure(fig, "vte_around_switch", "VTE around goal switches",
                     "VTE decisions per trial in the 10 trials before and after each goal switch; "
-                    "bars: mean over rats (95 % CI), points: rats.")
+                    "bars: mean over rats (95 % bootstrap CI), points: rats.")
 
 
 def _step_behavioural(ds, t, r: _Report) -> str:
@@ -198,6 +198,7 @@ def _step_behavioural(ds, t, r: _Report) -> str:
         figures.vte_by_group(rec, measure="zidphi", trial_type="trial_type", ax=axes[1])
     else:
         figures.vte_by_group(rec, measure="zidphi", trial_type="phase", ax=axes[1])
+    figures.panel_letters(axes)
     return r.figure(fig, "behavioural_vte", "Behavioural VTE (zIdPhi)",
                     "IdPhi = summed |Δheading| in the choice-point zone, z-scored within each "
                     "rat over its recorded trials; left: distribution with the 0.25 VTE "
@@ -222,8 +223,8 @@ def _step_theta(ds, t, r: _Report) -> str:
 def _step_final_path(ds, t, r: _Report) -> str:
     table = stats.final_path_length(t, by="group")
     d = table[table["analysis"] == "describe"]
-    summary = "; ".join(f"{row.term.split('[')[1][:-1]} {row.estimate:.3g} ± {row.sd:.3g} "
-                        f"[{row.ci_low:.3g}, {row.ci_high:.3g}]" for row in d.itertuples())
+    summary = "; ".join(f"{row.term.split('[')[1][:-1]} {_describe(row)}"
+                        for row in d.itertuples())
     return r.table(table, "final_path_length", "Final path length (last 10 % of episodes; "
                    "mean ± SD [95 % CI] over rats; Welch tests vs the first group, Holm)",
                    summary)
@@ -248,11 +249,13 @@ def _step_criterion(ds, t, r: _Report) -> str:
         table = stats.describe(first, "value", by="group")
     table["term"] = table["term"].str.replace("value", "episodes to criterion (block 0)")
     n_cens = int(first["censored"].sum())
-    table["note"] = f"{n_cens} of {len(first)} rats censored at their block length"
+    censored = f"{n_cens} of {len(first)} rats censored at their block length"
+    table["note"] = [f"{censored}; {n}" if n else censored     # keep the statistics' caveats
+                     for n in table["note"].fillna("").astype(str)]
     return r.table(table, "episodes_to_criterion_tests",
                    "Episodes to criterion in the first block by group (mean ± SD [95 % CI]; "
                    "Welch vs the first group, Holm)",
-                   "; ".join(f"{row.term.split('[')[-1][:-1]} {row.estimate:.3g} ± {row.sd:.3g}"
+                   "; ".join(f"{row.term.split('[')[-1][:-1]} {_describe(row)}"
                              for row in table[table["analysis"] == "describe"].itertuples())
                    + f"; {n_cens} censored")
 
@@ -267,13 +270,31 @@ def _step_vte_model(ds, t, r: _Report) -> str:
     table = stats.holm(stats.mixed_model(t, formula).query("term != 'Intercept'"))
     inter = table.iloc[-1]
     return r.table(table, "vte_mixed_model", "VTE per trial: linear mixed model, random "
-                   "intercept per rat (Holm across terms)",
+                   f"intercept per rat{_refit_title(table)} (Holm across terms)",
                    _model_summary(inter))
 
 
 def _model_summary(row) -> str:
-    return (f"{_pretty(row.term)}: {row.estimate:.3g} [{row.ci_low:.3g}, {row.ci_high:.3g}], "
-            f"{row.statistic_name}({row.df:.0f}) = {row.statistic:.2f}, {_p(row.p)}")
+    """``term: estimate [CI], t(df) = …, p — caveat`` (``stats.format_estimate``)."""
+    return f"{_pretty(row.term)}: {stats.format_estimate(row)}"
+
+
+def _refit_title(table: pd.DataFrame) -> str:
+    """``" (degenerate fit: refitted as cluster-robust OLS …)"`` when the model was refitted."""
+    if table["analysis"].astype(str).str.startswith("cluster-robust OLS").any():
+        return " (degenerate fit: refitted as cluster-robust OLS, see note)"
+    return ""
+
+
+def _describe(row) -> str:
+    """``mean ± SD [lo, hi]``, or the mean with its caveat when there is no interval."""
+    text = f"{_fmt(row.estimate)}"
+    if np.isfinite(row.sd):
+        text += f" ± {_fmt(row.sd)}"
+    if np.isfinite(row.ci_low) and np.isfinite(row.ci_high):
+        text += f" [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
+    caveat = stats.caveats(row.note)
+    return f"{text} — {caveat}" if caveat else text
 
 
 def _step_vte_anova(ds, t, r: _Report) -> str:
@@ -312,7 +333,7 @@ def _step_accuracy_model(ds, t, r: _Report) -> str:
                        .query("term != 'Intercept'"))
     return r.table(table, "accuracy_gee", "Accuracy: logistic GEE by group (odds ratios vs "
                    f"{groups[0]}, Holm across groups)",
-                   "; ".join(f"{_pretty(row.term)}: OR {row.effect_size:.3g}, {_p(row.p)}"
+                   "; ".join(f"{_pretty(row.term)}: {stats.format_estimate(row)}"
                              for row in table.itertuples()))
 
 
@@ -324,7 +345,8 @@ def _step_switch_model(ds, t, r: _Report) -> str:
     formula = f"vte ~ {_treat('group', groups[0])} * {sw}" if len(groups) > 1 else f"vte ~ {sw}"
     table = stats.holm(stats.mixed_model(d, formula).query("term != 'Intercept'"))
     return r.table(table, "vte_switch_mixed_model", "VTE after vs before goal switches "
-                   "(10 trials each side): linear mixed model, random intercept per rat",
+                   "(10 trials each side): linear mixed model, random intercept per rat"
+                   + _refit_title(table),
                    _model_summary(table.iloc[-1]))
 
 
@@ -394,12 +416,23 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
               "", "| finding | contrast | expected | observed [CI] | p | reproduced |",
               "|---|---|---|---|---|---|"]
     for row in card.itertuples():
-        obs = (f"{_fmt(row.estimate)} [{_fmt(row.ci_low)}, {_fmt(row.ci_high)}]"
-               if row.reproduced != "not tested" else row.note)
+        obs = _observed(row) if row.reproduced != "not tested" else row.note
         p = _p(float(row.p_adjusted))[2:] if row.reproduced != "not tested" else "–"
         cells = (row.id, row.contrast, row.expected, obs, p, f"**{row.reproduced}**")
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return lines + [""]
+
+
+def _observed(row) -> str:
+    """A scorecard row's estimate [CI] with its caveat; "not estimable: …" instead of NaN."""
+    est, lo, hi = (float(getattr(row, k)) for k in ("estimate", "ci_low", "ci_high"))
+    caveat = stats.caveats(row.note)
+    if not np.isfinite(est):
+        return caveat or (str(row.note) if str(row.note) else stats.NOT_ESTIMABLE)
+    text = _fmt(est)
+    if np.isfinite(lo) and np.isfinite(hi):
+        text += f" [{_fmt(lo)}, {_fmt(hi)}]"
+    return f"{text} — {caveat}" if caveat else text
 
 
 def _markdown(ds: xr.Dataset, t: pd.DataFrame, r: _Report, source: Path) -> str:

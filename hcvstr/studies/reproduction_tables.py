@@ -300,6 +300,8 @@ def _test(row: Mapping[str, Any]) -> str:
     if row.get("reproduced") == "not tested":
         return "not tested"
     name = _TESTS.get(str(row.get("test", "")), str(row.get("test", "")))
+    if row.get("test") == "mixedlm" and "refitted as OLS" in str(row.get("note", "")):
+        name = "cluster-robust OLS (mixed model degenerate)"
     if str(row.get("test", "")).startswith("tost") and _finite(row.get("margin")):
         name += f", margin ±{_num(row['margin'])}"
     stat = ""

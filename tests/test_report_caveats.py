@@ -1,0 +1,49 @@
+"""report.md shows each statistic's caveat next to its number, never "nan" or a degenerate CI."""
+
+import re
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+from _analysis_data import make_dataset
+from hcvstr.analysis import report, stats
+from hcvstr.analysis.report import write_report
+from test_stats_degenerate import F_MIXED, zero_variance_trials
+
+from hcvstr.studies import reproduction_tables
+
+
+def test_a_refitted_mixed_model_says_so_in_its_summary_and_title():
+    table = stats.mixed_model(zero_variance_trials(n_rats=6, n_trials=60), F_MIXED)
+    row = table.iloc[-1]
+    text = report._model_summary(row)
+    assert "refitted as OLS" in text and "nan" not in text.lower()
+    assert "cluster-robust OLS" in report._refit_title(table)
+
+
+def test_an_unestimable_row_reads_not_estimable_not_nan():
+    row = SimpleNamespace(estimate=np.nan, ci_low=np.nan, ci_high=np.nan,
+                          note="not estimable: quasi-complete separation (sham: every trial 1)")
+    assert report._observed(row).startswith("not estimable: quasi-complete separation")
+    ok = SimpleNamespace(estimate=1.5, ci_low=1.0, ci_high=2.0,
+                         note="GEE; no variance: every rat the same")
+    assert report._observed(ok) == "1.5 [1, 2] — no variance: every rat the same"
+
+
+def test_the_doc_tables_name_the_refit():
+    row = {"test": "mixedlm", "reproduced": "yes", "statistic": 2.0, "df": 8, "p": 0.01,
+           "note": "mixed model degenerate (x); refitted as OLS, bias-reduced cluster-robust SE"}
+    assert reproduction_tables._test(row).startswith("cluster-robust OLS")
+    row["note"] = "REML"
+    assert reproduction_tables._test(row).startswith("mixed model")
+
+
+def test_report_md_has_no_nan_and_the_criterion_table_keeps_the_statistics_note(tmp_path):
+    path = tmp_path / "sr.nc"
+    make_dataset("bett2012_spatial_reversal", n_subjects=3, seed=4).to_netcdf(path)
+    md = write_report(path, tmp_path / "r", progress=lambda *_: None).path.read_text()
+    assert not re.search(r"\bnan\b", md, flags=re.IGNORECASE)
+    assert "bootstrap CI band" in md
+    crit = pd.read_csv(tmp_path / "r" / "tables" / "episodes_to_criterion_tests.csv")
+    welch = crit[crit["analysis"] != "describe"]
+    assert welch["note"].str.contains("censored").all()
