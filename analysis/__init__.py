@@ -10,6 +10,8 @@ Builds on the dataset that ``hcvstr run`` writes (``docs/datasets.md``); documen
 - :mod:`hcvstr.analysis.findings` — the published findings of ``findings.toml`` and the scorecard;
 - :mod:`hcvstr.analysis.figures` — print-style figures, each taking and returning ``(fig, ax)``;
 - :mod:`hcvstr.analysis.report` — :func:`write_report`, behind ``hcvstr analyze``;
+- :mod:`hcvstr.analysis.anomalies` — warnings in words (rats that never reach the goal, chance
+  accuracy, a baseline that never learned, learners and non-learners);
 - :mod:`hcvstr.analysis.synthetic` — small synthetic datasets with planted effects.
 
 Examples
@@ -19,10 +21,23 @@ Examples
 >>> scorecard(ds)[["id", "reproduced"]]  # doctest: +SKIP
 """
 
-from .data import MissingData, open_result
-from .findings import load_findings, score_findings, scorecard
-from .measures import behavioural_vte, deliberation, idphi, trial_table
-from .report import write_report
+import importlib as _importlib
+
+#: Where each re-exported name lives; imported on first use (PEP 562), so that a light module
+#: such as :mod:`hcvstr.analysis.anomalies` (``hcvstr info``) does not pull in the statistics
+#: and plotting stack.
+_EXPORTS = {"MissingData": "data", "open_result": "data", "load_findings": "findings",
+            "score_findings": "findings", "scorecard": "findings",
+            "behavioural_vte": "measures", "deliberation": "measures", "idphi": "measures",
+            "trial_table": "measures", "write_report": "report"}
+
+
+def __getattr__(name: str):
+    """Import a re-exported name's module on first use."""
+    if name in _EXPORTS:
+        return getattr(_importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "MissingData",

@@ -30,6 +30,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from . import figures, stats
+from .anomalies import Anomaly, find_anomalies
 from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of, world_of
 from .findings import scorecard
 from .measures import phase_spans, trial_table
@@ -435,8 +436,16 @@ def _observed(row) -> str:
     return f"{text} — {caveat}" if caveat else text
 
 
+def _warnings_md(found: list[Anomaly]) -> list[str]:
+    """The "Warnings" section: each anomaly in words (:func:`find_anomalies`)."""
+    if not found:
+        return []
+    return (["## Warnings", ""] + [f"- {a.message}." for a in found]
+            + ["", "Rules: `docs/analysis.md` (anomalies).", ""])
+
+
 def _markdown(ds: xr.Dataset, t: pd.DataFrame, r: _Report, source: Path) -> str:
-    lines = _header(ds, t, source) + _findings_md(r.card)
+    lines = _header(ds, t, source) + _warnings_md(find_anomalies(ds)) + _findings_md(r.card)
     lines += ["## Figures", ""]
     for title, png, caption in r.figures:
         pdf = png[:-4] + ".pdf"

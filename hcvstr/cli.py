@@ -182,9 +182,21 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
+    import xarray as xr
+
     from .dataset import describe_result
 
     print(describe_result(args.result))
+    try:
+        from hcvstr.analysis.anomalies import find_anomalies
+    except ImportError:  # the analysis layer is not installed: the summary alone
+        return EXIT_OK
+    with xr.open_dataset(args.result, engine="netcdf4") as ds:   # reads four variables only
+        found = find_anomalies(ds)
+    if found:
+        print("warnings:")
+        for a in found:
+            print(f"  - {a.message}")
     return EXIT_OK
 
 

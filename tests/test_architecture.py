@@ -132,7 +132,8 @@ LIGHT = {
                      "    main(['list']); main(['validate', 'tmaze_reversal'])",
     "run-start": "import hcvstr.cohort, hcvstr.dataset, hcvstr.protocol, hcvstr.studies",
     "tuning": "import hcvstr.studies.tuning",
-    "analysis (must be heavy)": "import hcvstr.analysis",
+    "info's anomalies": "import hcvstr.analysis, hcvstr.analysis.anomalies",
+    "analysis (must be heavy)": "import hcvstr.analysis.report",
 }
 
 
