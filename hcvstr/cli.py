@@ -7,7 +7,7 @@
     hcvstr validate PROTOCOL
     hcvstr list
     hcvstr info RESULT.nc
-    hcvstr analyze RESULT.nc -o REPORT_DIR [--quiet]
+    hcvstr analyze RESULT.nc -o REPORT_DIR [--force] [--quiet]
     hcvstr reproduce huang2024|bett2012|all [-o DIR] [--jobs N] [--quick] [--force]
 
 ``PROTOCOL`` is a path or the name of a shipped protocol (``hcvstr list``). Bad input of any kind
@@ -29,7 +29,7 @@ from .params import ConfigError
 
 __all__ = ["main"]
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -98,6 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     ana = sub.add_parser("analyze", help="write the analysis report of a result dataset")
     ana.add_argument("result", metavar="RESULT.nc", type=Path)
     ana.add_argument("-o", "--output", metavar="REPORT_DIR", type=Path, required=True)
+    ana.add_argument("--force", action="store_true",
+                     help="write into an existing report directory (its files are replaced)")
     ana.add_argument("--quiet", action="store_true", help="no progress messages")
 
     rep = sub.add_parser("reproduce", help="run, analyse and score a paper's shipped protocols",
@@ -122,18 +124,31 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted).
 
-    ``hcvstr reproduce`` returns 1 when it finished but a report step failed.
+    ``hcvstr analyze`` and ``hcvstr reproduce`` return 1 when they finished but a report step
+    failed (each failed step is named on stderr).
     """
     args = _parser().parse_args(argv)
     try:
-        return _COMMANDS[args.command](args)
+        status = _COMMANDS[args.command](args)
+        sys.stdout.flush()            # a closed pipe (hcvstr list | head -1) shows up here
+        return status
     except ConfigError as err:
         print(err, file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:         # outside the commands' own handlers: no traceback
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader stopped reading: stop quietly, and keep Python's flush at exit quiet too
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .cohort import run_cohort
+    from .cohort import exit_at_next_interrupt, run_cohort
     from .protocol import load_protocol, resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
@@ -146,6 +161,7 @@ def _run(args: argparse.Namespace) -> int:
         run_cohort(protocol, out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                    progress=not args.quiet)
     except KeyboardInterrupt:
+        exit_at_next_interrupt()
         print(f"interrupted; finished subjects are kept in {out}.parts/ — rerun the same "
               "command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -201,8 +217,16 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
+    from .cohort import check_writable
+
     if not args.result.is_file():
         raise ConfigError(f"{args.result}: no such result file (e.g. results/tmaze_reversal.nc)")
+    out = args.output
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: is a file; expected a report directory (e.g. -o report)")
+    if out.exists() and not args.force:
+        raise ConfigError(f"{out}: exists; pass --force to write the report into it")
+    check_writable(out / "report.md", "a report directory that can be created (e.g. -o report)")
     try:
         from hcvstr.analysis.report import write_report
     except ImportError as err:
@@ -214,6 +238,11 @@ def _analyze(args: argparse.Namespace) -> int:
 
     report = write_report(args.result, args.output, progress=say)
     print(f"report written to {report.path}")
+    if report.failed:
+        for step, err in report.failed:
+            print(f"report step failed: {step} ({err}); traceback in "
+                  f"{args.output / 'errors.log'}", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -236,24 +265,26 @@ def _reproduce(args: argparse.Namespace) -> int:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
                             progress=say)
     except KeyboardInterrupt:
+        from .cohort import exit_at_next_interrupt
+
+        exit_at_next_interrupt()
         print("interrupted; finished subjects are kept in the datasets' .parts/ directories — "
               "rerun with --force to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    failed = 0
+    failed = []
     for paper, summary in written.items():
         meta = _json(summary.with_name("run.json"))
         for r in meta["protocols"]:
-            failed += len(r["failed"])
+            log = summary.parent / r["protocol"] / "errors.log"
+            failed += [f"{paper} {r['protocol']}: {step}; traceback in {log}"
+                       for step in r["failed"]]
             print(f"{paper} {r['protocol']}: {r['total_s']:.1f} s (run {r['run_s']:.1f} s, "
                   f"analysis {r['analysis_s']:.1f} s)")
         print(f"{paper}: {meta['wall_s']:.1f} s; summary {summary}")
     print(f"total wall time {time.perf_counter() - started:.1f} s")
-    if failed:
-        print(f"{failed} report step(s) failed; see the summaries and <protocol>/errors.log",
-              file=sys.stderr)
-        if not args.quick:        # tiny quick runs can be degenerate; a full run must not fail
-            return 1
-    return EXIT_OK
+    for line in failed:
+        print(f"report step failed: {line}", file=sys.stderr)
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 def _json(path: Path) -> dict:

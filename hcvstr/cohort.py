@@ -21,7 +21,10 @@ from __future__ import annotations
 # basic
 import logging
 import multiprocessing
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -38,7 +41,8 @@ from .params import ConfigError
 from .protocol import Protocol
 from .task import run_subject
 
-__all__ = ["subject_job", "check_output", "run_cohort"]
+__all__ = ["subject_job", "check_output", "check_writable", "exit_at_next_interrupt",
+           "run_cohort"]
 
 
 def subject_job(protocol: Protocol, subject: int,
@@ -60,9 +64,33 @@ def check_output(out: Path, *, force: bool) -> None:
         raise ConfigError(f"{out}: is a directory; expected a file name (e.g. -o results/run.nc)")
     if out.exists() and not force:
         raise ConfigError(f"{out}: exists; pass --force to overwrite it")
+    check_writable(out, "a file name in a writable directory (e.g. -o results/run.nc)")
+
+
+def check_writable(out: Path, expected: str) -> None:
+    """Refuse a path whose nearest existing directory cannot be written; nothing is created.
+
+    The check writes (and deletes) an empty temporary file in the nearest existing ancestor of
+    ``out``: permission bits alone do not tell (``root`` passes ``os.access`` on ``/proc``).
+
+    Raises
+    ------
+    ConfigError
+        ``"<out>: cannot be written (<why>); expected <expected>"``.
+    """
+    import tempfile
+
     parent = next((p for p in out.absolute().parents if p.exists()), None)
     if parent is None or not parent.is_dir():
-        raise ConfigError(f"{out}: cannot create its directory (a file is in the way)")
+        raise ConfigError(f"{out}: cannot be written ({parent} is a file, not a directory); "
+                          f"expected {expected}")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".hcvstr-write-check-", dir=parent)
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot be written ({parent} is not writable: "
+                          f"{err.strerror or err}); expected {expected}") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str | None = None,
@@ -134,11 +162,46 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
         yield _in_process
     else:
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(
-            "spawn"))
+            "spawn"), initializer=_ignore_sigint)
         try:
             yield partial(_on_pool, pool)
-        finally:                                   # on Ctrl-C, do not wait for running subjects
+        except BaseException:                      # Ctrl-C: stop the running subjects now
+            exit_at_next_interrupt()
+            _terminate(pool)
+            raise
+        finally:
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _ignore_sigint() -> None:
+    """In a worker: Ctrl-C is the parent's to handle (no traceback from each worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def exit_at_next_interrupt() -> None:
+    """While an interrupted run cleans up, a second Ctrl-C exits at once (status 130).
+
+    Called on the first Ctrl-C; a no-op outside the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def now(signum, frame):
+        os.write(2, b"interrupted again; exiting now\n")
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, now)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop the pool's worker processes without waiting for their subjects to finish."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
 
 
 def _in_process(protocol: Protocol, todo: list[int],
@@ -149,7 +212,15 @@ def _in_process(protocol: Protocol, todo: list[int],
 
 def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
              progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
-    futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+    # the workers start at the first submit: with SIGINT ignored, they never see a Ctrl-C
+    # (ignored signals stay ignored in a spawned interpreter, even during its start-up)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     for f in as_completed(futures):
         progress(protocol.n_episodes)
         yield futures[f], f.result()

@@ -1,0 +1,130 @@
+"""Clean failures: unwritable outputs, Ctrl-C, an existing report directory, failed report steps,
+a closed pipe — one line, the right exit status, nothing half-written, no traceback."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from _analysis_data import make_dataset
+from _shared import ROOT
+
+from hcvstr.cli import main
+
+
+@pytest.fixture()
+def result(tmp_path):
+    path = tmp_path / "sr.nc"
+    make_dataset("bett2012_spatial_reversal", n_subjects=3, seed=1).to_netcdf(path)
+    return path
+
+
+def _unwritable(tmp_path, kind: str) -> Path:
+    if kind == "proc":                 # root may write almost anywhere, but not under /proc
+        return Path("/proc/hcvstr-no-such-dir")
+    blocker = tmp_path / "somefile.txt"   # a file where a directory is expected
+    blocker.write_text("x")
+    return blocker / "sub"
+
+
+def _listing(tmp_path):
+    return sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+
+
+@pytest.mark.parametrize("kind", ["proc", "file-as-directory"])
+@pytest.mark.parametrize("command", ["run", "analyze", "reproduce"])
+def test_an_unwritable_output_is_one_line_and_exit_2(tmp_path, mini, result, capsys, command,
+                                                     kind):
+    where = _unwritable(tmp_path, kind)
+    args = {"run": ["run", str(mini), "-o", str(where / "out.nc"), "--quiet"],
+            "analyze": ["analyze", str(result), "-o", str(where / "report")],
+            "reproduce": ["reproduce", "bett2012", "--quick", "-o", str(where)]}[command]
+    before = _listing(tmp_path)
+    assert main(args) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1, err
+    assert str(where) in err and "expected" in err
+    assert _listing(tmp_path) == before
+
+
+def test_analyze_refuses_an_existing_report_directory_without_force(tmp_path, result, capsys):
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    assert main(["analyze", str(result), "-o", str(rep), "--quiet"]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert list(rep.iterdir()) == []
+    assert main(["analyze", str(result), "-o", str(rep), "--quiet", "--force"]) == 0
+    assert (rep / "report.md").is_file()
+
+
+def test_analyze_exits_1_naming_a_failed_step(tmp_path, result, capsys, monkeypatch):
+    from hcvstr.analysis import report
+
+    def broken(ds, t, r):
+        raise ValueError("planted failure")
+
+    monkeypatch.setattr(report, "_STEPS", [*report._STEPS[:2], ("table: broken", broken)])
+    assert main(["analyze", str(result), "-o", str(tmp_path / "rep"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "report step failed: table: broken (ValueError: planted failure)" in err
+    assert str(tmp_path / "rep" / "errors.log") in err
+
+
+def test_reproduce_names_the_failed_step_and_its_log(tmp_path, capsys, monkeypatch):
+    from hcvstr.studies import runner
+
+    pdir = tmp_path / "bett2012"
+    pdir.mkdir()
+    meta = {"wall_s": 1.0, "protocols": [
+        {"protocol": "bett2012_spatial_reversal", "total_s": 1.0, "run_s": 0.5,
+         "analysis_s": 0.5, "failed": ["figure: accuracy: FAILED — ValueError: x"]}]}
+    (pdir / "run.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(runner, "reproduce", lambda *a, **k: {"bett2012": pdir / "summary.md"})
+    assert main(["reproduce", "bett2012", "--quick", "-o", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "<protocol>" not in err
+    assert ("bett2012 bett2012_spatial_reversal: figure: accuracy: FAILED — ValueError: x; "
+            f"traceback in {pdir / 'bett2012_spatial_reversal' / 'errors.log'}") in err
+
+
+def test_a_closed_pipe_is_quiet():
+    r = subprocess.run(f"{sys.executable} -m hcvstr list | head -1", shell=True, cwd=ROOT,
+                       capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.stdout.count("\n") == 1 and r.stderr == "", r.stderr
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
+    out = tmp_path / "run.nc"
+    parts = tmp_path / "run.nc.parts"
+    p = subprocess.Popen([sys.executable, "-m", "hcvstr", "run", "huang2024_static", "-o",
+                          str(out), "--quiet", "--jobs", jobs], cwd=ROOT,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list(parts.glob("subject-*.nc")) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert list(parts.glob("subject-*.nc")), "no subject finished in time"
+        t0 = time.monotonic()
+        os.killpg(p.pid, signal.SIGINT)          # a terminal's Ctrl-C: the process group
+        time.sleep(0.3)
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)      # a second Ctrl-C never hangs
+        _, err = p.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    # 130; or killed by the second SIGINT in the last instants of the interpreter's exit, once
+    # its handlers are gone (a shell reports that as 130 too)
+    assert p.returncode in (130, -signal.SIGINT), err
+    assert elapsed < 2.0, elapsed
+    assert "Traceback" not in err and "interrupted" in err
+    assert list(parts.glob("subject-*.nc")) and not out.exists()
