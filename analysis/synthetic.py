@@ -159,29 +159,29 @@ TEMPLATE_EFFECTS: dict[str, dict[str, dict[str, float]]] = {
 }
 
 _UNITS = {
-    "steps": ("real steps taken", "steps"), "path_length": ("Euclidean path length", "cells"),
+    "steps": ("real steps taken", "1"), "path_length": ("Euclidean path length", "1"),
     "reached_goal": ("ended in the rewarded place", "1"),
-    "total_reward": ("undiscounted return", "reward"),
+    "total_reward": ("undiscounted return", "1"),
     "collisions": ("collisions with walls or obstacles", "1"),
-    "sweep_depth_mean": ("mean forward-sweep depth", "steps"),
+    "sweep_depth_mean": ("mean forward-sweep depth", "1"),
     "certainty_mean": ("mean decision certainty", "1"),
     "deliberation_fraction": ("fraction of decisions with low certainty after depth 1", "1"),
     "vte_count": ("choice-point events with event_vte", "1"),
     "choice": ("first named place entered", ""), "correct": ("choice == goal", "1"),
     "context": ("cue context", "1"), "start": ("start place", ""),
     "event_subject": ("subject index", "1"), "event_episode": ("episode index", "1"),
-    "event_step": ("step within the episode", "steps"), "event_x": ("cell column", "cells"),
-    "event_y": ("cell row", "cells"), "event_depth": ("sweep depth reached", "steps"),
+    "event_step": ("step within the episode", "1"), "event_x": ("cell column", "1"),
+    "event_y": ("cell row", "1"), "event_depth": ("sweep depth reached", "1"),
     "event_certainty_first": ("certainty after depth 1", "1"),
     "event_certainty": ("certainty when the sweep stopped", "1"),
     "event_vte": ("decision called for deliberation", "1"),
     "event_action": ("action taken", "1"),
-    "traj_x": ("cell column before each step", "cells"),
-    "traj_y": ("cell row before each step", "cells"), "traj_action": ("action", "1"),
-    "traj_reward": ("reward", "reward"), "traj_depth": ("sweep depth", "steps"),
+    "traj_x": ("cell column before each step", "1"),
+    "traj_y": ("cell row before each step", "1"), "traj_action": ("action", "1"),
+    "traj_reward": ("reward", "1"), "traj_depth": ("sweep depth", "1"),
     "traj_certainty": ("final certainty", "1"),
-    "sweep_x": ("cell column each sweep branch reached", "cells"),
-    "sweep_y": ("cell row each sweep branch reached", "cells"),
+    "sweep_x": ("cell column each sweep branch reached", "1"),
+    "sweep_y": ("cell row each sweep branch reached", "1"),
 }
 
 
@@ -286,6 +286,8 @@ def build_dataset(*, protocol: str, groups: Sequence[str], phases: Sequence[str]
         "subject": np.arange(n_s), "group": ("subject", np.array(groups, dtype=object)),
         "subject_in_group": ("subject", _index_within(groups)),
         "algorithm": ("subject", np.array(algorithms or groups, dtype=object)),
+        "lesion": ("subject", np.array(["hippocampus=1.0" if "lesion" in g else "none"
+                                        for g in groups], dtype=object)),
         "episode": np.arange(n_e), "phase": ("episode", np.array(phases, dtype=object)),
         "goal": (dims, goal),
     }
@@ -295,7 +297,9 @@ def build_dataset(*, protocol: str, groups: Sequence[str], phases: Sequence[str]
     ds = xr.Dataset(data_vars, coords=coords)
     for name, var in ds.variables.items():
         long_name, units = _UNITS.get(name, (name.replace("_", " "), "1"))
-        var.attrs.update(long_name=long_name, units=units)
+        var.attrs.update(long_name=long_name)
+        if var.dtype.kind not in "OUS":            # CF: no units on strings
+            var.attrs["units"] = units
     pname = tomllib.loads(protocol).get("protocol", {}).get("name", "synthetic")
     ds.attrs.update(protocol=protocol, protocol_name=pname, protocol_file=f"{pname}.toml",
                     hcvstr_version="synthetic", root_seed=0, Conventions="CF-1.8",

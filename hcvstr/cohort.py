@@ -42,7 +42,7 @@ from .protocol import Protocol
 from .task import run_subject
 
 __all__ = ["subject_job", "check_output", "check_writable", "exit_at_next_interrupt",
-           "run_cohort"]
+           "run_cohort", "run_protocol"]
 
 
 def subject_job(protocol: Protocol, subject: int,
@@ -142,6 +142,51 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
     write_atomic(combine(store.read_all(protocol.n_subjects), protocol), out)
     store.remove()
     return out
+
+
+def run_protocol(protocol: Protocol | str | Path, *, jobs: int = 1,
+                 scheduler: str | None = None, progress: bool = False) -> xr.Dataset:
+    """Run every subject of a protocol in memory and return the run's dataset.
+
+    The same dataset as the file :func:`run_cohort` writes (``docs/datasets.md``; equal to it
+    read back, but for the ``created`` and ``history`` attributes), for Python users: nothing
+    is written and nothing is resumed.
+
+    Parameters
+    ----------
+    protocol : Protocol, str or Path
+        A validated protocol, or a protocol file or shipped name (``hcvstr list``).
+    jobs, scheduler : optional
+        Where the subjects run, as for :func:`run_cohort`.
+    progress : bool, default=False
+        Show progress bars on stderr.
+
+    Returns
+    -------
+    xarray.Dataset
+
+    Examples
+    --------
+    >>> from hcvstr.cohort import run_protocol
+    >>> from hcvstr.protocol import load_protocol
+    >>> ds = run_protocol(load_protocol("tmaze_reversal").shortened(subjects=2,
+    ...                                                             episodes_scale=0.1))
+    >>> ds.sizes["subject"]
+    2
+    """
+    if not isinstance(protocol, Protocol):
+        from .protocol import load_protocol
+
+        protocol = load_protocol(protocol)
+    parts: dict[int, xr.Dataset] = {}
+    bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    with _workers(jobs, scheduler) as run_subjects, \
+            tqdm(total=protocol.n_subjects * protocol.n_episodes, desc="episodes", unit="ep",
+                 **bars) as episodes:
+        for subject, ds in run_subjects(protocol, list(range(protocol.n_subjects)),
+                                        episodes.update):
+            parts[subject] = ds
+    return combine([parts[s] for s in range(protocol.n_subjects)], protocol)
 
 
 Runner = Callable[[Protocol, list[int], Callable[[int], object]],

@@ -29,11 +29,12 @@ import xarray as xr
 from . import __version__
 from .params import ConfigError
 from .protocol import Protocol
+from .rat import History
 from .task import SubjectRun
 from .worlds import ACTIONS
 
 __all__ = ["Var", "VARIABLES", "subject_dataset", "combine", "write_atomic", "read", "run_key",
-           "PartStore", "describe_result"]
+           "PartStore", "describe_result", "history_dataset", "lesion_label"]
 
 
 @dataclass(frozen=True)
@@ -55,15 +56,18 @@ VARIABLES: dict[str, Var] = {
     "group": Var(("subject",), "str", "protocol group", ""),
     "subject_in_group": Var(("subject",), "int", "subject index within its group", "1"),
     "algorithm": Var(("subject",), "str", "agent preset of the subject's group", ""),
+    "lesion": Var(("subject",), "str", "lesion of the subject's group: silenced areas, "
+                                       "e.g. hippocampus=1.0, or none", ""),
     "goal": Var(_SE, "str", "rewarded place of the trial", ""),
     # per subject × episode
-    "steps": Var(_SE, "int", "real steps taken", "steps"),
-    "path_length": Var(_SE, "float", "Euclidean path length (sqrt 2 per diagonal)", "cells"),
+    "steps": Var(_SE, "int", "real steps taken", "1"),
+    "path_length": Var(_SE, "float", "Euclidean path length in grid cells (sqrt 2 per "
+                                     "diagonal)", "1"),
     "reached_goal": Var(_SE, "bool", "trial ended in the rewarded place", "1"),
-    "total_reward": Var(_SE, "float", "undiscounted return of the trial", "reward"),
+    "total_reward": Var(_SE, "float", "undiscounted return of the trial", "1"),
     "collisions": Var(_SE, "int", "collisions with walls or obstacles", "1"),
     "sweep_depth_mean": Var(_SE, "float", "mean forward-sweep depth over the trial's decisions",
-                            "steps"),
+                            "1"),
     "certainty_mean": Var(_SE, "float", "mean decision certainty over the trial's decisions",
                           "1"),
     "deliberation_fraction": Var(_SE, "float", "fraction of decisions whose certainty after "
@@ -77,28 +81,28 @@ VARIABLES: dict[str, Var] = {
     # per choice-point event
     "event_subject": Var(_EV, "int", "subject of the choice-point decision", "1"),
     "event_episode": Var(_EV, "int", "episode of the choice-point decision", "1"),
-    "event_step": Var(_EV, "int", "step of the decision within its episode", "steps"),
-    "event_x": Var(_EV, "int", "column of the choice-point cell", "cells"),
-    "event_y": Var(_EV, "int", "row of the choice-point cell (origin top left)", "cells"),
-    "event_depth": Var(_EV, "int", "forward-sweep depth reached", "steps"),
+    "event_step": Var(_EV, "int", "step of the decision within its episode", "1"),
+    "event_x": Var(_EV, "int", "column of the choice-point cell", "1"),
+    "event_y": Var(_EV, "int", "row of the choice-point cell (origin top left)", "1"),
+    "event_depth": Var(_EV, "int", "forward-sweep depth reached", "1"),
     "event_certainty_first": Var(_EV, "float", "decision certainty after depth 1", "1"),
     "event_certainty": Var(_EV, "float", "decision certainty when the sweep stopped", "1"),
     "event_vte": Var(_EV, "bool", "the decision called for deliberation (certainty after depth "
                                   "1 below sweep_cert_thr)", "1"),
     "event_action": Var(_EV, "int", "action taken", "1"),
     # recorded episodes
-    "traj_x": Var(_TR, "float", "column of the cell before each step", "cells"),
-    "traj_y": Var(_TR, "float", "row of the cell before each step", "cells"),
+    "traj_x": Var(_TR, "float", "column of the cell before each step", "1"),
+    "traj_y": Var(_TR, "float", "row of the cell before each step", "1"),
     "traj_action": Var(_TR, "int", "action of each step", "1"),
-    "traj_reward": Var(_TR, "float", "reward of each step", "reward"),
-    "traj_depth": Var(_TR, "int", "forward-sweep depth of each step's decision", "steps"),
+    "traj_reward": Var(_TR, "float", "reward of each step", "1"),
+    "traj_depth": Var(_TR, "int", "forward-sweep depth of each step's decision", "1"),
     "traj_certainty": Var(_TR, "float", "final decision certainty of each step", "1"),
     "sweep_x": Var(_SW, "float", "column each sweep branch reached at each depth (decoded "
-                                 "theta sequence)", "cells"),
+                                 "theta sequence)", "1"),
     "sweep_y": Var(_SW, "float", "row each sweep branch reached at each depth (decoded theta "
-                                 "sequence)", "cells"),
+                                 "sequence)", "1"),
 }
-_COORDS = ("group", "subject_in_group", "algorithm", "goal")
+_COORDS = ("group", "subject_in_group", "algorithm", "lesion", "goal")
 _FILL = {"int": -1, "float": np.nan}
 _DTYPES = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": np.str_}
 _ACTION_FLAGS = {"flag_values": np.arange(8, dtype=np.int64), "flag_meanings": " ".join(ACTIONS)}
@@ -116,6 +120,18 @@ def run_key(protocol: Protocol) -> str:
     what = [protocol.text, resolved, protocol.subjects, protocol.episodes_scale, protocol.seed,
             __version__]
     return hashlib.sha256(json.dumps(what).encode()).hexdigest()[:16]
+
+
+def lesion_label(lesion) -> str:
+    """A group's lesion in words: the silenced areas, the hippocampus with its fraction.
+
+    ``"none"``, ``"hippocampus=1.0"``, ``"hippocampus=0.5, ventral_striatum"``.
+    """
+    parts = []
+    if lesion.hippocampus:
+        parts.append(f"hippocampus={float(lesion.hippocampus)}")
+    parts += [area for area in ("ventral_striatum", "dorsal_striatum") if getattr(lesion, area)]
+    return ", ".join(parts) or "none"
 
 
 def _empty(var: Var, shape: tuple[int, ...]) -> np.ndarray:
@@ -144,6 +160,7 @@ def subject_dataset(protocol: Protocol, run: SubjectRun) -> xr.Dataset:
         "group": np.array([group.name], dtype=str),
         "subject_in_group": np.array([run.subject_in_group], dtype=np.int64),
         "algorithm": np.array([group.algorithm], dtype=str),
+        "lesion": np.array([lesion_label(group.lesion)], dtype=str),
         "vte_count": np.bincount(ev["episode"][ev["vte"]], minlength=n_episodes)[None],
         "correct": (ep["choice"] == ep["goal"])[None],
         "event_subject": np.full(ev["episode"].shape, subject, dtype=np.int64),
@@ -158,6 +175,45 @@ def subject_dataset(protocol: Protocol, run: SubjectRun) -> xr.Dataset:
     if protocol.record:
         cols.update(_traces(protocol, run))
     return _build(protocol, cols, {"run_key": run_key(protocol)})
+
+
+def history_dataset(history: History) -> xr.Dataset:
+    """One rat's :class:`~hcvstr.History` (from :meth:`hcvstr.Rat.run`) as an xarray Dataset.
+
+    Per-episode variables on ``episode`` and choice-point events on ``event``, with the names
+    (``event_`` prefix), dtypes and CF labels of the run's dataset (``docs/datasets.md``) where
+    they exist there; ``choice`` is ``""`` when no named place was entered.
+
+    Examples
+    --------
+    >>> from hcvstr import GridWorld, Rat
+    >>> rat = Rat(GridWorld.tmaze(), rng=np.random.default_rng(0))  # doctest: +SKIP
+    >>> history_dataset(rat.run(["A"] * 5))["steps"].dims  # doctest: +SKIP
+    ('episode',)
+    """
+    n = len(history.choices)
+    data: dict = {}
+
+    def put(name: str, dims: tuple[str, ...], values) -> None:
+        var = VARIABLES.get(name)
+        values = np.asarray(values)
+        labels = {}
+        if var is not None:
+            values = values.astype(_DTYPES[var.dtype])
+            labels["long_name"] = var.long_name
+            if var.dtype != "str":
+                labels["units"] = var.units
+        data[name] = (dims, values, labels)
+
+    for name, values in history.episodes.items():
+        put(name, ("episode",), values)
+    put("choice", ("episode",), np.array([c or "" for c in history.choices], dtype=str))
+    for name, values in history.events.items():
+        put(f"event_{name}", ("event",), values)
+    return xr.Dataset(data, coords={"episode": ("episode", np.arange(n, dtype=np.int64),
+                                                {"long_name": "episode index", "units": "1"})},
+                      attrs={"Conventions": "CF-1.8",
+                             "source": f"hcvstr {__version__} simulation (Rat.run)"})
 
 
 def _traces(protocol: Protocol, run: SubjectRun) -> dict[str, np.ndarray]:
@@ -192,7 +248,7 @@ def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.D
                     {"long_name": "trial index across phases", "units": "1"}),
         "phase": ("episode", np.array([p.name for p in protocol.phases
                                        for _ in range(p.episodes)], dtype=str),
-                  {"long_name": "phase of the trial", "units": ""}),
+                  {"long_name": "phase of the trial"}),
     }
     if protocol.record:
         coords["recorded"] = ("recorded", np.array(protocol.record, dtype=np.int64),
@@ -202,12 +258,14 @@ def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.D
                             {"long_name": "first action of the sweep branch", "units": "1",
                              **_ACTION_FLAGS})
         coords["depth"] = ("depth", np.arange(1, protocol.sweep_depth + 1, dtype=np.int64),
-                           {"long_name": "sweep depth", "units": "steps"})
+                           {"long_name": "sweep depth", "units": "1"})
     data = {}
     for name, var in VARIABLES.items():
         if name not in cols:
             continue
-        labels = {"long_name": var.long_name, "units": var.units}
+        labels = {"long_name": var.long_name}
+        if var.dtype != "str":                  # CF: no units on strings
+            labels["units"] = var.units
         if name in ("event_action", "traj_action"):
             labels.update(_ACTION_FLAGS)
         entry = (var.dims, np.asarray(cols[name], dtype=_DTYPES[var.dtype]), labels)
@@ -236,6 +294,7 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
             arrays.append(a)
         cols[name] = np.concatenate(arrays)
     p = protocol.agent
+    created = datetime.now(timezone.utc).isoformat(timespec="seconds")
     attrs = {
         "title": protocol.description,
         "protocol": protocol.text,
@@ -245,8 +304,14 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
         "root_seed": protocol.seed,
         "subjects_per_group": protocol.subjects,
         "episodes_scale": protocol.episodes_scale,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "created": created,
         "Conventions": "CF-1.8",
+        "source": f"hcvstr {__version__} simulation (model of Huang, Zhang & Ruan 2024), "
+                  f"protocol {protocol.name} ({Path(protocol.source).name})",
+        "references": "\n".join(protocol.references),
+        "history": f"{created} hcvstr {__version__}: ran protocol {Path(protocol.source).name}"
+                   f" (seed {protocol.seed}, {protocol.subjects} subjects per group, episodes "
+                   f"scale {protocol.episodes_scale:g})",
         "max_depth": p.max_depth,
         "sweep_cert_thr": p.sweep_cert_thr,
         "max_steps": protocol.rewards.max_steps,
