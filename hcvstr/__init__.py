@@ -79,6 +79,48 @@ def _source_checkout_subpackages() -> None:
 
 _source_checkout_subpackages()
 
+def _register_with_gymnasium() -> None:
+    """Register ``hcvstr/GridMaze-v0`` with Gymnasium, without importing Gymnasium here.
+
+    Importing gymnasium costs about 0.4 s, and Gymnasium ≥ 1.0 no longer loads plugins' entry
+    points. So: if gymnasium is already imported, register now; otherwise a one-shot import
+    hook registers it right after ``import gymnasium`` runs. The registration names the entry
+    point as a string, so ``hcvstr.gym`` itself is imported only by ``gymnasium.make``.
+    """
+    import sys
+
+    def register(gymnasium) -> None:
+        if "hcvstr/GridMaze-v0" not in gymnasium.registry:
+            gymnasium.register(id="hcvstr/GridMaze-v0", entry_point="hcvstr.gym:GridMazeEnv")
+
+    if "gymnasium" in sys.modules:
+        register(sys.modules["gymnasium"])
+        return
+    import importlib.abc
+    import importlib.util
+
+    class _AfterGymnasium(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name != "gymnasium":
+                return None
+            sys.meta_path.remove(self)
+            spec = importlib.util.find_spec(name)
+            if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+                return spec
+            run = spec.loader.exec_module
+
+            def exec_module(module):
+                run(module)
+                register(module)
+
+            spec.loader.exec_module = exec_module
+            return spec
+
+    sys.meta_path.insert(0, _AfterGymnasium())
+
+
+_register_with_gymnasium()
+
 from .params import AgentParams, ConfigError, RewardParams  # noqa: E402
 from .rat import PRESETS, Episode, History, Lesion, Rat  # noqa: E402
 from .worlds import ACTIONS, GridWorld, Mover, parse_layout  # noqa: E402

@@ -148,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .cohort import exit_at_next_interrupt, run_cohort
+    from .cohort import COMPILING, compiled_code_is_cold, exit_at_next_interrupt, run_cohort
     from .protocol import load_protocol, resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
@@ -157,6 +157,8 @@ def _run(args: argparse.Namespace) -> int:
     protocol = load_protocol(args.protocol).shortened(
         subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
     out = args.output or Path("results") / f"{resolve_protocol(args.protocol).stem}.nc"
+    if not args.quiet and compiled_code_is_cold():
+        print(COMPILING, file=sys.stderr, flush=True)
     try:
         run_cohort(protocol, out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                    progress=not args.quiet)
@@ -261,6 +263,10 @@ def _reproduce(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
+    from hcvstr.cohort import COMPILING, compiled_code_is_cold
+
+    if compiled_code_is_cold():
+        say(COMPILING)
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
                             progress=say)

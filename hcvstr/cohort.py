@@ -41,7 +41,8 @@ from .params import ConfigError
 from .protocol import Protocol
 from .task import run_subject
 
-__all__ = ["subject_job", "check_output", "check_writable", "exit_at_next_interrupt",
+__all__ = ["subject_job", "check_output", "check_writable", "compiled_code_is_cold",
+           "COMPILING", "exit_at_next_interrupt",
            "run_cohort", "run_protocol"]
 
 
@@ -50,6 +51,32 @@ def subject_job(protocol: Protocol, subject: int,
     """Run one subject (by its index in the cohort) and return its one-subject dataset."""
     group, index = protocol.subject(subject)
     return subject_dataset(protocol, run_subject(protocol, group, index, progress=progress))
+
+
+#: The line printed before a run that must first compile the model (numba's cache is cold).
+COMPILING = ("compiling the model (about a minute, once; later runs reuse the compiled code) "
+             "...")
+
+
+def compiled_code_is_cold() -> bool:
+    """Whether the next run must compile the model: numba has no cache of ``hcvstr/rat.py``.
+
+    Cheap (a directory listing): numba keeps one ``rat.<function>-<line>.<python>.nbi`` index
+    per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``), and
+    ``hcvstr/__init__.py`` deletes them when a brain-area source changed.
+    """
+    here = Path(__file__).resolve().parent
+    places = [here / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    for place in places:
+        try:
+            if next(place.rglob("rat.*.nbi") if place != places[0]
+                    else place.glob("rat.*.nbi"), None) is not None:
+                return False
+        except OSError:
+            continue
+    return True
 
 
 def check_output(out: Path, *, force: bool) -> None:

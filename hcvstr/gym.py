@@ -33,7 +33,7 @@ from gymnasium import spaces
 from .params import ConfigError, RewardParams, did_you_mean
 from .worlds import ACTIONS, GridWorld
 
-__all__ = ["ENV_ID", "DEFAULT_LAYOUT", "GridMazeEnv"]
+__all__ = ["ENV_ID", "DEFAULT_LAYOUT", "CELL_PIXELS", "COLOURS", "GridMazeEnv"]
 
 #: The registered environment id.
 ENV_ID = "hcvstr/GridMaze-v0"
@@ -53,6 +53,12 @@ RESET_OPTIONS = ("goal", "start", "context", "terminals", "reset_movers")
 #: Characters the ``"ansi"`` rendering uses on top of the layout's own.
 ROBOT_CHAR = "@"
 MOVER_CHAR = "m"
+
+#: Pixels per cell side in the ``"rgb_array"`` rendering.
+CELL_PIXELS = 16
+#: Colours of the ``"rgb_array"`` rendering (RGB, 0-255).
+COLOURS = {"wall": (40, 40, 40), "free": (245, 245, 245), "place": (140, 180, 230),
+           "goal": (90, 190, 110), "mover": (240, 150, 40), "robot": (220, 40, 40)}
 
 _RP = RewardParams  # class attributes of a dataclass are its field defaults
 
@@ -169,9 +175,11 @@ class GridMazeEnv(gymnasium.Env):
         or 45° track; speed in cells per step, in (0, 1]). Tracks must lie on free cells, must
         not overlap, and must keep off ``S`` and the named places.
     %(reward_parameters)s
-    render_mode : {"ansi"}, optional
+    render_mode : {"ansi", "rgb_array"}, optional
         ``"ansi"``: :meth:`render` returns the maze as text, the robot drawn as ``@`` and the
-        moving obstacles as ``m``.
+        moving obstacles as ``m``. ``"rgb_array"``: an image, a ``uint8`` array of shape
+        ``(height * CELL_PIXELS, width * CELL_PIXELS, 3)`` (for video, e.g.
+        ``gymnasium.wrappers.RecordVideo``).
 
     Raises
     ------
@@ -197,7 +205,8 @@ class GridMazeEnv(gymnasium.Env):
 
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"],
+                                          "render_fps": 4}
 
     def __init__(self, *, layout: str | None = None,
                  goal: str | int | tuple[int, int] | None = None,
@@ -348,18 +357,22 @@ class GridMazeEnv(gymnasium.Env):
         return int(state), float(reward), bool(terminated), bool(truncated), info
 
     # -- rendering --------------------------------------------------------------------------------
-    def render(self) -> str | None:
-        """Return the maze as text (``render_mode="ansi"``).
+    def render(self) -> str | np.ndarray | None:
+        """Return the maze as text (``render_mode="ansi"``) or as an image (``"rgb_array"``).
 
-        The layout's characters, with moving obstacles drawn as ``m`` and the robot as ``@``,
-        under a status line (step, goal, context, last action and reward). Returns None (with a
-        warning) when no render mode was chosen.
+        Text: the layout's characters, with moving obstacles drawn as ``m`` and the robot as
+        ``@``, under a status line (step, goal, context, last action and reward). Image: a
+        ``uint8`` RGB array, :data:`CELL_PIXELS` pixels a cell: walls dark, free cells light,
+        named places blue, the goal green, moving obstacles orange, the robot a red square.
+        Returns None (with a warning) when no render mode was chosen.
         """
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render mode; make the environment "
                                   f"with render_mode=\"ansi\", e.g. gymnasium.make(\"{ENV_ID}\", "
                                   "render_mode=\"ansi\", ...)")
             return None
+        if self.render_mode == "rgb_array":
+            return self._rgb()
         w = self.world
         rows = [list(line) for line in w.layout.text.split("\n")]
         ys, xs = np.nonzero(w.occ > 0)
@@ -371,6 +384,30 @@ class GridMazeEnv(gymnasium.Env):
         if self._last is not None:
             status += f" last={self._last[0]} r={self._last[1]:+.4f}"
         return "\n".join("".join(r) for r in rows) + "\n" + status + "\n"
+
+
+    def _rgb(self) -> np.ndarray:
+        """The maze as a ``uint8`` RGB image (see :meth:`render`)."""
+        w = self.world
+        rows = w.layout.text.split("\n")
+        height, width = len(rows), max(len(r) for r in rows)
+        cells = np.full((height, width, 3), COLOURS["wall"], dtype=np.uint8)
+        for y, row in enumerate(rows):
+            for x, ch in enumerate(row):
+                if ch != "#":
+                    cells[y, x] = COLOURS["free"]
+        goal = w.cell(self.goal)
+        for cell in [*w.places.values(), goal]:
+            colour = COLOURS["goal"] if cell == goal else COLOURS["place"]
+            cells[int(w.cell_y[cell]), int(w.cell_x[cell])] = colour
+        ys, xs = np.nonzero(w.occ > 0)
+        cells[ys, xs] = COLOURS["mover"]
+        k = CELL_PIXELS
+        image = np.repeat(np.repeat(cells, k, axis=0), k, axis=1)
+        if self._cell >= 0:
+            y, x = int(w.cell_y[self._cell]) * k, int(w.cell_x[self._cell]) * k
+            image[y + k // 4:y + k - k // 4, x + k // 4:x + k - k // 4] = COLOURS["robot"]
+        return image
 
 
 def _reward_parameters_doc() -> str:
