@@ -58,6 +58,14 @@ COMPILING = ("compiling the model (about a minute, once; later runs reuse the co
              "...")
 
 
+def _cache_dirs() -> list[Path]:
+    """Where numba caches hcvstr's compiled code: ``hcvstr/__pycache__``, ``NUMBA_CACHE_DIR``."""
+    dirs = [Path(__file__).resolve().parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        dirs.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return dirs
+
+
 def compiled_code_is_cold() -> bool:
     """Whether the next run must compile the model: numba has no cache of ``hcvstr/rat.py``.
 
@@ -65,14 +73,9 @@ def compiled_code_is_cold() -> bool:
     per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``), and
     ``hcvstr/__init__.py`` deletes them when a brain-area source changed.
     """
-    here = Path(__file__).resolve().parent
-    places = [here / "__pycache__"]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
-    for place in places:
+    for place in _cache_dirs():
         try:
-            if next(place.rglob("rat.*.nbi") if place != places[0]
-                    else place.glob("rat.*.nbi"), None) is not None:
+            if next(place.rglob("rat.*.nbi"), None) is not None:
                 return False
         except OSError:
             continue
