@@ -314,8 +314,7 @@ def _step_vte_anova(ds, t, r: _Report) -> str:
         raise MissingData("no group has every rat with both pre- and post-discovery trials "
                           "(repeated-measures ANOVA needs a balanced design)")
     table = pd.concat(parts, ignore_index=True)
-    summary = "; ".join(f"{row.term}: F({row.df:.0f}, {row.df_denom:.0f}) = {row.statistic:.2f}, "
-                        f"{_p(row.p)}" for row in table.itertuples())
+    summary = "; ".join(f"{row.term}: {stats.format_estimate(row)}" for row in table.itertuples())
     if unbalanced:
         summary += (f"; not run for {', '.join(unbalanced)} (some rats lack pre- or "
                     "post-discovery trials; see the mixed model)")

@@ -1,9 +1,11 @@
 """Gymnasium adapter: any hcvstr grid maze as a ``gymnasium.Env`` (optional extra ``hcvstr[gym]``).
 
-Importing this module registers ``hcvstr/GridMaze-v0``::
+``import hcvstr`` registers ``hcvstr/GridMaze-v0`` (without importing gymnasium: the
+registration happens when gymnasium is imported; ``docs/gym.md``), and so does importing this
+module::
 
     import gymnasium
-    import hcvstr.gym  # noqa: F401  (registers the environment)
+    import hcvstr  # noqa: F401  (registers the environment)
 
     env = gymnasium.make("hcvstr/GridMaze-v0", layout=MAZE, goal="A", max_steps=200)
     obs, info = env.reset(seed=0)

@@ -27,7 +27,7 @@ def protocol():
 
 def without_created(ds):
     ds = ds.copy()
-    del ds.attrs["created"]
+    del ds.attrs["created"], ds.attrs["history"]        # history starts with the created time
     return ds
 
 
