@@ -263,8 +263,9 @@ def test_shipped_protocol_runs_shortened(tmp_path, name):
         assert ds.sizes["subject"] == len(p.groups) and ds.sizes["episode"] == p.n_episodes
         assert ds.attrs["protocol"] == p.text and ds.attrs["protocol_name"] == p.name
         assert ds.attrs["episodes_scale"] == 0.01
-        for var in ds.variables.values():
-            assert "long_name" in var.attrs and "units" in var.attrs
+        for var in ds.variables.values():                 # CF: no units on strings
+            assert "long_name" in var.attrs
+            assert ("units" in var.attrs) == (var.dtype.kind not in "OUS")
         names = set(ds.variables) | set(ds.dims)
     documented = documented_names()
     assert names <= documented, f"undocumented in docs/datasets.md: {names - documented}"
