@@ -21,7 +21,10 @@ from __future__ import annotations
 # basic
 import logging
 import multiprocessing
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -38,7 +41,9 @@ from .params import ConfigError
 from .protocol import Protocol
 from .task import run_subject
 
-__all__ = ["subject_job", "check_output", "run_cohort"]
+__all__ = ["subject_job", "check_output", "check_writable", "compiled_code_is_cold",
+           "COMPILING", "exit_at_next_interrupt",
+           "run_cohort", "run_protocol"]
 
 
 def subject_job(protocol: Protocol, subject: int,
@@ -46,6 +51,35 @@ def subject_job(protocol: Protocol, subject: int,
     """Run one subject (by its index in the cohort) and return its one-subject dataset."""
     group, index = protocol.subject(subject)
     return subject_dataset(protocol, run_subject(protocol, group, index, progress=progress))
+
+
+#: The line printed before a run that must first compile the model (numba's cache is cold).
+COMPILING = ("compiling the model (about a minute, once; later runs reuse the compiled code) "
+             "...")
+
+
+def _cache_dirs() -> list[Path]:
+    """Where numba caches hcvstr's compiled code: ``hcvstr/__pycache__``, ``NUMBA_CACHE_DIR``."""
+    dirs = [Path(__file__).resolve().parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        dirs.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return dirs
+
+
+def compiled_code_is_cold() -> bool:
+    """Whether the next run must compile the model: numba has no cache of ``hcvstr/rat.py``.
+
+    Cheap (a directory listing): numba keeps one ``rat.<function>-<line>.<python>.nbi`` index
+    per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``), and
+    ``hcvstr/__init__.py`` deletes them when a brain-area source changed.
+    """
+    for place in _cache_dirs():
+        try:
+            if next(place.rglob("rat.*.nbi"), None) is not None:
+                return False
+        except OSError:
+            continue
+    return True
 
 
 def check_output(out: Path, *, force: bool) -> None:
@@ -60,9 +94,33 @@ def check_output(out: Path, *, force: bool) -> None:
         raise ConfigError(f"{out}: is a directory; expected a file name (e.g. -o results/run.nc)")
     if out.exists() and not force:
         raise ConfigError(f"{out}: exists; pass --force to overwrite it")
+    check_writable(out, "a file name in a writable directory (e.g. -o results/run.nc)")
+
+
+def check_writable(out: Path, expected: str) -> None:
+    """Refuse a path whose nearest existing directory cannot be written; nothing is created.
+
+    The check writes (and deletes) an empty temporary file in the nearest existing ancestor of
+    ``out``: permission bits alone do not tell (``root`` passes ``os.access`` on ``/proc``).
+
+    Raises
+    ------
+    ConfigError
+        ``"<out>: cannot be written (<why>); expected <expected>"``.
+    """
+    import tempfile
+
     parent = next((p for p in out.absolute().parents if p.exists()), None)
     if parent is None or not parent.is_dir():
-        raise ConfigError(f"{out}: cannot create its directory (a file is in the way)")
+        raise ConfigError(f"{out}: cannot be written ({parent} is a file, not a directory); "
+                          f"expected {expected}")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".hcvstr-write-check-", dir=parent)
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot be written ({parent} is not writable: "
+                          f"{err.strerror or err}); expected {expected}") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str | None = None,
@@ -116,6 +174,51 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
     return out
 
 
+def run_protocol(protocol: Protocol | str | Path, *, jobs: int = 1,
+                 scheduler: str | None = None, progress: bool = False) -> xr.Dataset:
+    """Run every subject of a protocol in memory and return the run's dataset.
+
+    The same dataset as the file :func:`run_cohort` writes (``docs/datasets.md``; equal to it
+    read back, but for the ``created`` and ``history`` attributes), for Python users: nothing
+    is written and nothing is resumed.
+
+    Parameters
+    ----------
+    protocol : Protocol, str or Path
+        A validated protocol, or a protocol file or shipped name (``hcvstr list``).
+    jobs, scheduler : optional
+        Where the subjects run, as for :func:`run_cohort`.
+    progress : bool, default=False
+        Show progress bars on stderr.
+
+    Returns
+    -------
+    xarray.Dataset
+
+    Examples
+    --------
+    >>> from hcvstr.cohort import run_protocol
+    >>> from hcvstr.protocol import load_protocol
+    >>> ds = run_protocol(load_protocol("tmaze_reversal").shortened(subjects=2,
+    ...                                                             episodes_scale=0.1))
+    >>> ds.sizes["subject"]
+    2
+    """
+    if not isinstance(protocol, Protocol):
+        from .protocol import load_protocol
+
+        protocol = load_protocol(protocol)
+    parts: dict[int, xr.Dataset] = {}
+    bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    with _workers(jobs, scheduler) as run_subjects, \
+            tqdm(total=protocol.n_subjects * protocol.n_episodes, desc="episodes", unit="ep",
+                 **bars) as episodes:
+        for subject, ds in run_subjects(protocol, list(range(protocol.n_subjects)),
+                                        episodes.update):
+            parts[subject] = ds
+    return combine([parts[s] for s in range(protocol.n_subjects)], protocol)
+
+
 Runner = Callable[[Protocol, list[int], Callable[[int], object]],
                   Iterator[tuple[int, xr.Dataset]]]
 
@@ -134,11 +237,46 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
         yield _in_process
     else:
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(
-            "spawn"))
+            "spawn"), initializer=_ignore_sigint)
         try:
             yield partial(_on_pool, pool)
-        finally:                                   # on Ctrl-C, do not wait for running subjects
+        except BaseException:                      # Ctrl-C: stop the running subjects now
+            exit_at_next_interrupt()
+            _terminate(pool)
+            raise
+        finally:
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _ignore_sigint() -> None:
+    """In a worker: Ctrl-C is the parent's to handle (no traceback from each worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def exit_at_next_interrupt() -> None:
+    """While an interrupted run cleans up, a second Ctrl-C exits at once (status 130).
+
+    Called on the first Ctrl-C; a no-op outside the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def now(signum, frame):
+        os.write(2, b"interrupted again; exiting now\n")
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, now)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop the pool's worker processes without waiting for their subjects to finish."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
 
 
 def _in_process(protocol: Protocol, todo: list[int],
@@ -149,7 +287,15 @@ def _in_process(protocol: Protocol, todo: list[int],
 
 def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
              progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
-    futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+    # the workers start at the first submit: with SIGINT ignored, they never see a Ctrl-C
+    # (ignored signals stay ignored in a spawned interpreter, even during its start-up)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     for f in as_completed(futures):
         progress(protocol.n_episodes)
         yield futures[f], f.result()
