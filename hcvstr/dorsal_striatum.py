@@ -132,7 +132,7 @@ def uses_model_backup(s, a, multi, st):
 
 @njit(cache=True, inline="always")
 def learn(Q, s, a, r, done, s2, st):
-    """The sample TD update of one real step (s, a, r, s'); returns True when it is deferred.
+    """The sample TD update of one real step (s, a, r, s'); returns ``(deferred, δ)``.
 
     - SARSA (``st.rule``), s' not terminal: deferred, the target needs the next action
       (:func:`complete_sarsa`);
@@ -141,12 +141,14 @@ def learn(Q, s, a, r, done, s2, st):
     Where :func:`uses_model_backup` says so, :func:`learn_model_based` is used instead. ``st`` is
     the :class:`~hcvstr.params.Settings` (``rule``, ``alpha``, ``gamma``). Only ``Q`` is an array
     argument: in numba's hot loop each array passed into a branching inlined helper costs
-    reference counting.
+    reference counting. δ is the TD error of the update (0.0 when deferred); the ventral
+    striatum's running scale reads it (:func:`~hcvstr.ventral_striatum.scale_update`).
     """
     defer = st.rule == RULE_SARSA and not done
+    delta = 0.0
     if not defer:
-        td_update(Q, s, a, r if done else r + st.gamma * max_q(Q, s2), st.alpha)
-    return defer
+        delta = td_update(Q, s, a, r if done else r + st.gamma * max_q(Q, s2), st.alpha)
+    return defer, delta
 
 
 @njit(cache=True, inline="always")
@@ -154,17 +156,17 @@ def learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi, done_m,
     """The model-based TD update ``r + γ·Σ_s' P(s'|s,a)·max_a' Q(s', a')`` of one real step.
 
     ``counts, total, best_slot, multi, done_m`` are the hippocampal model's (fields of
-    :class:`~hcvstr.hippocampus.Model`).
+    :class:`~hcvstr.hippocampus.Model`). Returns the TD error δ.
     """
     target = r + st.gamma * expected_max_next(s, a, counts, total, best_slot, multi, done_m,
                                               succ, Q)
-    td_update(Q, s, a, target, st.alpha)
+    return td_update(Q, s, a, target, st.alpha)
 
 
 @njit(cache=True, inline="always")
 def complete_sarsa(Q, s, a, r, s2, a2, st):
-    """SARSA's deferred update of (s, a, r) once the next action a' at s' is chosen."""
-    td_update(Q, s, a, r + st.gamma * Q[s2, a2], st.alpha)
+    """SARSA's deferred update of (s, a, r) once the next action a' at s' is chosen; returns δ."""
+    return td_update(Q, s, a, r + st.gamma * Q[s2, a2], st.alpha)
 
 
 @njit(cache=True, inline="always")

@@ -206,7 +206,8 @@ class GridMazeEnv(gymnasium.Env):
                  movers: Sequence[Mapping[str, Any]] = (),
                  r_goal: float = _RP.r_goal, r_obs: float = _RP.r_obs, r_0: float = _RP.r_0,
                  lam: float = _RP.lam, sigma: float | None = _RP.sigma,
-                 reward_form: str = _RP.reward_form, shaping_gamma: float = _RP.shaping_gamma,
+                 reward_form: str = _RP.reward_form,
+                 shaping_gamma: float | None = _RP.shaping_gamma,
                  r_wrong: float = _RP.r_wrong, max_steps: int = _RP.max_steps,
                  render_mode: str | None = None, **unknown: Any):
         if unknown:

@@ -43,7 +43,13 @@ from .dorsal_striatum import (  # noqa: F401  (expected_max_next: the model's ex
     td_update,
 )
 from .params import Settings
-from .ventral_striatum import certainty, certainty_bound, sweep_should_stop
+from .ventral_striatum import (
+    CERT_ENTROPY,
+    CERT_MARGIN,
+    certainty,
+    certainty_bound,
+    sweep_should_stop,
+)
 from .worlds import REVERSE, GridWorld
 
 __all__ = [
@@ -55,6 +61,9 @@ __all__ = [
     "sample_slot",
     "expected_max_next",
     "replay",
+    "replay_full",
+    "terminal_belief",
+    "volatility_update",
     "sweep",
 ]
 
@@ -74,6 +83,8 @@ class Model(NamedTuple):
     exp_pair: np.ndarray     #: (n_states * 8,) int64, the experience store (s * 8 + a)
     n_exp: np.ndarray        #: (1,) int64, entries used in the store
     alive_cell: np.ndarray   #: (n_cells,) bool, place cells not silenced
+    last_seen: np.ndarray    #: (n_states, 8) float64, the clock when (s, a) was last sampled
+    vol: np.ndarray          #: (3,) float64, the clock, m̄_T, terminal outcomes met (volatility)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -90,10 +101,10 @@ def encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi, re
     lines 18–19, under a hippocampal lesion). Otherwise counts N(s,a,k), the most probable slot,
     the last reward and terminal flag of that outcome, the model's expected reward
     r̂(s,a) = Σ_k P(k|s,a)·R(s,a,k), and appends (s, a) to the experience store the first time
-    it is seen. The arrays are the fields of :class:`Model`.
+    it is seen. The arrays are the fields of :class:`Model`. Returns whether it was encoded.
     """
     if not (alive_cell[cell] and alive_cell[new_cell]):
-        return
+        return False
     if total[s, a] == 0:
         i = n_exp[0]
         exp_pair[i] = s * 8 + a
@@ -115,6 +126,41 @@ def encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi, re
             if counts[s, a, j] > 0:
                 acc += counts[s, a, j] * reward[s, a, j]
         r_hat[s, a] = acc / total[s, a]
+    return True
+
+
+@njit(cache=True, inline="always")
+def volatility_update(s, a, r, done, last_seen, vol, rate):
+    """Note that (s, a) was sampled now; track the running mean reward of terminal outcomes.
+
+    ``vol[0]`` is the rat's clock (real steps), ``vol[1]`` the running mean m̄_T of the rewards
+    met on ending a trial (rate η; it starts at the first such reward), ``vol[2]`` how many
+    terminal outcomes were met. Called once per encoded real step, before the clock ticks
+    (the caller advances ``vol[0]`` after every real step).
+    """
+    last_seen[s, a] = vol[0]
+    if done:
+        if vol[2] == 0.0:
+            vol[1] = r
+        else:
+            vol[1] += rate * (r - vol[1])
+        vol[2] += 1.0
+
+
+@njit(cache=True, inline="always")
+def terminal_belief(s, a, k, reward, last_seen, vol, tau):
+    """The model's belief about the reward of a terminal outcome (s, a) → k.
+
+    Without volatility (``tau <= 0``) it is the last reward observed there. With volatility it
+    regresses toward the running mean terminal reward m̄_T as the time Δt since (s, a) was last
+    sampled grows: r + (m̄_T − r)·(1 − exp(−Δt/τ)). A site known to be empty slowly becomes
+    worth checking again, and a site known to pay slowly becomes less sure.
+    """
+    r = reward[s, a, k]
+    if tau <= 0.0 or vol[2] == 0.0:
+        return r
+    w = 1.0 - np.exp(-(vol[0] - last_seen[s, a]) / tau)
+    return r + w * (vol[1] - r)
 
 
 @njit(cache=True, inline="always")
@@ -144,13 +190,15 @@ def sample_slot(s, a, counts, total, best_slot, u):
 
 
 @njit(cache=True, inline="always")
-def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp, alpha,
-           gamma, rng):
+def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp,
+           last_seen, vol, tau, alpha, gamma, rng):
     """Dyna planning: n Q-learning updates on uniformly drawn experienced (s, a) via the model.
 
     Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
     model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
-    simulated transition, for every preset. The arrays are the fields of :class:`Model`.
+    simulated transition, for every preset. A terminal outcome's reward is the model's belief
+    (:func:`terminal_belief`; the last reward seen there when ``tau`` is 0). ``alpha`` is the
+    replay learning rate α_r. The arrays are the fields of :class:`Model`.
     """
     m = n_exp[0]
     if m == 0:
@@ -162,17 +210,52 @@ def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair
         k = best_slot[s, a]                        # re-live (s, a) in the model
         if multi[s, a]:
             k = sample_slot(s, a, counts, total, best_slot, rng.random())
-        r = reward[s, a, k]
         if done_m[s, a, k]:
-            target = r
+            target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
         else:
-            target = r + gamma * max_q(Q, succ[s, k])
+            target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
         td_update(Q, s, a, target, alpha)
 
 
 @njit(cache=True, inline="always")
-def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, st, rng, sums,
-          branch):
+def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp,
+                last_seen, vol, tau, alpha, gamma, rng):
+    """Dyna planning with full model backups (``replay_backup = "full"``).
+
+    As :func:`replay`, but a replayed (s, a) with several outcomes seen is backed up by the
+    model's expectation Σ_k P(k|s,a)·[r_k + γ·max Q(s'_k)] (terminal outcomes: r_k, the
+    model's belief) instead of one outcome drawn from the counts; with one outcome seen the two
+    are the same update.
+    """
+    m = n_exp[0]
+    if m == 0:
+        return
+    for _ in range(n):
+        p = exp_pair[int(rng.random() * m)]
+        s = p >> 3
+        a = p & 7
+        if multi[s, a]:
+            acc = 0.0
+            for k in range(counts.shape[2]):
+                c = counts[s, a, k]
+                if c > 0:
+                    if done_m[s, a, k]:
+                        acc += c * terminal_belief(s, a, k, reward, last_seen, vol, tau)
+                    else:
+                        acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
+            target = acc / total[s, a]
+        else:
+            k = best_slot[s, a]
+            if done_m[s, a, k]:
+                target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
+            else:
+                target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
+        td_update(Q, s, a, target, alpha)
+
+
+@njit(cache=True, inline="always")
+def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, reward,
+          last_seen, vol, st, beta, rng, sums, branch):
     """Algorithm 1's forward sweep from state ``s``.
 
     Parameters
@@ -187,11 +270,13 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
         the static action mask beyond depth 1.
     succ : ndarray of int64, shape (n_states, 9)
         State reached through each displacement slot (:attr:`GridWorld.succ`).
-    counts, total, best_slot, multi, done_m, r_hat
-        The hippocampal model (fields of :class:`Model`).
+    counts, total, best_slot, multi, done_m, r_hat, reward, last_seen, vol
+        The hippocampal model (fields of :class:`Model`; the last three are read only with
+        ``terminal_model``).
     st : Settings
         The sweep reads ``mode``, ``absorbing``, ``lookahead``, ``max_depth``, ``depth_gamma``,
-        ``beta``, ``sweep_cert_thr``, ``gate`` and ``vstr_on``, described below.
+        ``sweep_cert_thr``, ``gate``, ``vstr_on``, ``cert_form``, ``terminal_model`` and
+        ``vol_tau``, described below.
     mode : int
         How a branch predicts its successor (:data:`SUCCESSOR_MOST_PROBABLE` or sample).
     absorbing : bool
@@ -210,11 +295,21 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
     depth_gamma : float
         γ of the depth discount γ_j = γ^(j−1).
     beta, sweep_cert_thr : float
-        Softmax inverse temperature and SweepCertThr.
+        Softmax inverse temperature (the effective one,
+        :func:`~hcvstr.ventral_striatum.effective_beta`; an argument, not ``st.beta``) and
+        SweepCertThr.
     gate : bool
         Whether certainty may stop the sweep early (False: always to ``max_depth``).
     vstr_on : bool
         Whether the ventral striatum computes certainty at all (False: certainty is NaN).
+    cert_form : int
+        The ventral striatum's certainty form (:data:`~hcvstr.ventral_striatum.CERT_MARGIN` or
+        ``CERT_ENTROPY``).
+    terminal_model : bool
+        False (the literal reading): a step the model predicts to end the episode is valued
+        like any other, by V. True (``sweep_terminal = "model"``): by the model's belief about
+        its reward (:func:`terminal_belief`, time constant ``vol_tau``), which knows after one
+        visit that a site is empty.
     rng : numpy.random.Generator
         Breaks ties between equally valued actions.
     sums : ndarray of float, shape (8,)
@@ -237,7 +332,9 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
     lookahead = st.lookahead
     max_depth = st.max_depth
     depth_gamma = st.depth_gamma
-    beta = st.beta
+    cert_form = st.cert_form
+    terminal_model = st.terminal_model
+    tau = st.vol_tau
     sweep_cert_thr = st.sweep_cert_thr
     gate = st.gate
     vstr_on = st.vstr_on
@@ -254,20 +351,23 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
         cur[i] = -1
         if not valid_now[i]:
             continue
-        sums[i] = V[s, i]
-        acc[i] = r_hat[s, i]
-        prev[i] = i
         k = best_slot[s, i]
         if mode == SUCCESSOR_SAMPLE and multi[s, i]:
             k = sample_slot(s, i, counts, total, best_slot, rng.random())
+        v = V[s, i]
+        if terminal_model and k >= 0 and done_m[s, i, k]:
+            v = terminal_belief(s, i, k, reward, last_seen, vol, tau)
+        sums[i] = v
+        acc[i] = r_hat[s, i]
+        prev[i] = i
         if k >= 0:
             branch[i, 0] = succ[s, k]
         if k >= 0 and not done_m[s, i, k]:
             cur[i] = succ[s, k]
             moving = True
         elif absorbing and not lookahead:
-            held[i] = V[s, i]
-    cert = certainty(sums, valid_now, beta) if vstr_on else np.nan
+            held[i] = v
+    cert = certainty(sums, valid_now, beta, cert_form) if vstr_on else np.nan
     cert_first = cert
     depth = 1
     discount = 1.0
@@ -294,30 +394,35 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
             cur[i] = -1
             if a < 0:
                 continue
-            if lookahead:
-                sums[i] = acc[i] + discount * V[x, a]
-                acc[i] += discount * r_hat[x, a]
-            else:
-                sums[i] += discount * V[x, a]
-            prev[i] = a
             k = best_slot[x, a]
             if mode == SUCCESSOR_SAMPLE and multi[x, a]:
                 k = sample_slot(x, a, counts, total, best_slot, rng.random())
+            v = V[x, a]
+            if terminal_model and k >= 0 and done_m[x, a, k]:
+                v = terminal_belief(x, a, k, reward, last_seen, vol, tau)
+            if lookahead:
+                sums[i] = acc[i] + discount * v
+                acc[i] += discount * r_hat[x, a]
+            else:
+                sums[i] += discount * v
+            prev[i] = a
             if k >= 0:
                 branch[i, depth - 1] = succ[x, k]
             if k >= 0 and not done_m[x, a, k]:
                 cur[i] = succ[x, k]
                 moving = True
             elif absorbing and not lookahead:
-                held[i] = V[x, a]                      # ends: the goal, or a state unknown
+                held[i] = v                            # ends: the goal, or a state unknown
         if vstr_on:
             # the exact certainty is needed only where it may reach the threshold, and at the end
-            stale = not gate or (certainty_bound(sums, valid_now, beta)
+            # (the cheap bound holds for the margin form only)
+            stale = not gate or (cert_form == CERT_MARGIN
+                                 and certainty_bound(sums, valid_now, beta)
                                  < sweep_cert_thr - 1e-12)
             if not stale:
-                cert = certainty(sums, valid_now, beta)
+                cert = certainty(sums, valid_now, beta, cert_form)
     if stale:
-        cert = certainty(sums, valid_now, beta)
+        cert = certainty(sums, valid_now, beta, cert_form)
     return depth, cert_first, cert
 
 
@@ -361,6 +466,11 @@ class Hippocampus:
         encoded ``s * 8 + a``.
     alive_cell : ndarray of bool, shape (n_cells,)
         Place cells that are not silenced.
+    last_seen : ndarray of float64, shape (n_states, 8)
+        The rat's clock (real steps) when (s, a) was last sampled (volatility).
+    vol : ndarray of float64, shape (3,)
+        The clock, the running mean reward of terminal outcomes m̄_T, and how many terminal
+        outcomes were met (see :func:`volatility_update`).
     """
 
     def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
@@ -378,6 +488,8 @@ class Hippocampus:
         self.exp_pair = np.zeros(ns * 8, dtype=np.int64)
         self.n_exp = np.zeros(1, dtype=np.int64)
         self.alive_cell = np.ones(world.n_cells, dtype=np.bool_)
+        self.last_seen = np.zeros((ns, 8), dtype=np.float64)
+        self.vol = np.zeros(3, dtype=np.float64)
         if silenced is not None:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 
@@ -385,7 +497,8 @@ class Hippocampus:
     def model(self) -> Model:
         """The learned state as one :class:`Model` (the arrays themselves, not copies)."""
         return Model(self.counts, self.total, self.best_slot, self.multi, self.reward, self.done,
-                     self.r_hat, self.exp_pair, self.n_exp, self.alive_cell)
+                     self.r_hat, self.exp_pair, self.n_exp, self.alive_cell, self.last_seen,
+                     self.vol)
 
     @property
     def n_experienced(self) -> int:
@@ -466,6 +579,8 @@ class Hippocampus:
               sweep_cert_thr: float, gate: bool = True, vstr_on: bool = True,
               valid_now: np.ndarray | None = None, successor: str = "most-probable",
               branch_end: str = "absorbing", value: str = "q-sum",
+              certainty_form: str = "margin", terminal: str = "cached",
+              volatility_tau: float | None = None,
               rng: np.random.Generator | None = None):
         """Run one forward sweep from state ``s`` (see :func:`sweep`).
 
@@ -486,10 +601,16 @@ class Hippocampus:
                       lookahead=value == "lookahead", max_depth=int(max(max_depth, 1)),
                       alpha=0.0, gamma=0.0, depth_gamma=float(depth_gamma), beta=float(beta),
                       sweep_cert_thr=float(sweep_cert_thr), n_plan=0, plan_per_step=False,
-                      plan_per_episode=False, plan_after_goal=False)
+                      plan_per_episode=False, plan_after_goal=False,
+                      cert_form=CERT_ENTROPY if certainty_form == "entropy" else CERT_MARGIN,
+                      beta_td=False, scale_rate=0.0, scale_floor=0.0,
+                      terminal_model=terminal == "model", volatile=bool(volatility_tau),
+                      vol_tau=float(volatility_tau or 0.0), full_backup=False, replay_alpha=0.0,
+                      read_sweep=True, certain_greedy=True, vte_sweep=False)
         depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
-                             self.total, self.best_slot, self.multi, self.done, self.r_hat, st,
-                             rng, sums, branch)
+                             self.total, self.best_slot, self.multi, self.done, self.r_hat,
+                             self.reward, self.last_seen, self.vol, st, float(beta), rng, sums,
+                             branch)
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 

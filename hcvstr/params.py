@@ -52,7 +52,7 @@ def _p(default, *, symbol: str, units: str, doc: str, example: str, check: str, 
     """Declare one parameter: default plus the metadata used for docs and validation.
 
     ``check`` is a small spec string: ``"float"``, ``"float>0"``, ``"float<0"``,
-    ``"float[0,1]"``, ``"float(0,1)"``, ``"int>=0"``, ``"int>0"``, ``"choice:a|b"``,
+    ``"float[0,1]"``, ``"float(0,1)"``, ``"float>=0"``, ``"int>=0"``, ``"int>0"``, ``"choice:a|b"``,
     ``"float>0|none"``.
     """
     meta = dict(symbol=symbol, units=units, doc=doc, example=example, check=check, **kw)
@@ -70,7 +70,7 @@ class AgentParams:
     ----------
     alpha : float, default=0.1
         Learning rate α of every temporal-difference update (real and replayed).
-    gamma : float, default=0.9
+    gamma : float, default=0.97
         Discount factor γ of the value updates.
     epsilon_start, epsilon_final : float, default=0.5, 0.01
         ε_0 and ε_f of the improved ε-greedy schedule ε_k = ε_0 − (ε_0 − ε_f)·k/K.
@@ -87,7 +87,7 @@ class AgentParams:
     sweep_branch_end : {"absorbing", "stop"}, default="absorbing"
         Whether a branch that ends (in the goal, or where the model knows nothing) keeps adding
         the value of its last step at every further depth (compared fairly), or stops adding.
-    sweep_value : {"q-sum", "lookahead"}, default="q-sum"
+    sweep_value : {"q-sum", "lookahead"}, default="lookahead"
         What a branch adds up: Algorithm 1's discounted sum of the Q values along it, or the
         model's n-step return Σ_j γ_j·r̂ + γ_d·Q at its last step.
     n_plan : int, default=20
@@ -98,12 +98,21 @@ class AgentParams:
         every episode); ``"after-goal"`` replays only after an episode that reached the goal.
     place_field_sigma : float, default=1.0
         Width (standard deviation, in cells) of each place cell's Gaussian field.
+    certainty_form, beta_scale, td_scale_rate, td_scale_floor : see the fields
+        The ventral striatum's certainty (issue 9, item 1).
+    sweep_terminal, volatility_tau, replay_backup, replay_alpha : see the fields
+        How decisions and replays read the model's news (issue 9, item 2).
+    vstr_lesion, vte_measure : see the fields
+        What a ventral-striatum lesion removes, and what counts as VTE (issue 9, item 4).
     """
 
     alpha: float = _p(0.1, symbol="α", units="1", check="float(0,1]", example="0.1",
                       doc="learning rate of every TD update, real and replayed")
-    gamma: float = _p(0.9, symbol="γ", units="1", check="float[0,1)", example="0.9",
-                      doc="discount factor of the value updates")
+    gamma: float = _p(0.97, symbol="γ", units="1", check="float[0,1)", example="0.97",
+                      literal=0.9,
+                      doc="discount factor of the value updates (0.97: every baseline learns "
+                          "the obstacle mazes, moving obstacles included; 0.9 was the earlier "
+                          "default)")
     epsilon_start: float = _p(0.5, symbol="ε_0", units="1", check="float[0,1]", example="0.5",
                               doc="exploration probability at the first episode")
     epsilon_final: float = _p(0.01, symbol="ε_f", units="1", check="float[0,1]", example="0.01",
@@ -126,8 +135,8 @@ class AgentParams:
                                example='"absorbing"',
                                doc="a branch that ends (goal reached, or a state the model does "
                                    "not know) keeps adding its last step's value, or stops adding")
-    sweep_value: str = _p("q-sum", symbol="Q_i", units="", check="choice:q-sum|lookahead",
-                          example='"q-sum"',
+    sweep_value: str = _p("lookahead", symbol="Q_i", units="", check="choice:q-sum|lookahead",
+                          example='"lookahead"', literal="q-sum",
                           doc="branch value: the paper's sum of Q along the branch, or the "
                               "model's n-step return (predicted rewards plus the last Q)")
     n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
@@ -139,6 +148,68 @@ class AgentParams:
                                "the preset's own")
     place_field_sigma: float = _p(1.0, symbol="σ_pf", units="cells", check="float>0",
                                   example="1.0", doc="width of each place cell's Gaussian field")
+    certainty_form: str = _p("entropy", symbol="cert", units="1",
+                             check="choice:margin|entropy", example='"entropy"', literal="margin",
+                             doc="certainty of the softmax: p1 − p2 (the paper's, 0 at any tie), "
+                                 "or 1 − H(p)/log n (tie-robust)")
+    beta_scale: str = _p("td", symbol="β_eff", units="", check="choice:fixed|td",
+                         example='"td"', literal="fixed",
+                         doc="β as given (the paper's, in 1/units of Q), or β / max(ū, κ·ρ̄) "
+                             "with ū the running mean |TD error| and ρ̄ the running mean |r| "
+                             "(scale-free: invariant to the units of reward)")
+    td_scale_rate: float = _p(0.05, symbol="η", units="1/step", check="float(0,1]",
+                              example="0.05",
+                              doc="rate of the running means ū (|δ|), ρ̄ (|r|) over real steps and "
+                                  "m̄_T (terminal rewards) over trial ends")
+    td_scale_floor: float = _p(0.01, symbol="κ", units="1", check="float>0", example="0.01",
+                               doc="floor of ū relative to the reward scale: ū ≥ κ·ρ̄ (keeps β_eff "
+                                   "finite once values converge)")
+    sweep_terminal: str = _p("model", symbol="", units="", check="choice:cached|model",
+                             example='"model"', literal="cached",
+                             doc="value of a sweep step the model predicts to end the trial: the "
+                                 "cached Q (literal), or the model's reward belief there")
+    volatility_tau: float = _p(100.0, symbol="τ_vol", units="steps", check="float>=0",
+                               example="100.0", literal=0.0,
+                               doc="reward beliefs at terminal sites regress toward the running "
+                                   "mean terminal reward m̄_T with the time since last sampled, "
+                                   "time constant τ; 0: off (literal)")
+    replay_backup: str = _p("sample", symbol="", units="", check="choice:sample|full",
+                            example='"full"', literal="sample",
+                            doc="replay re-lives one outcome drawn from the counts (literal), or "
+                                "backs up the full model expectation Σ_k P(k|s,a)[r_k + γ max Q]")
+    replay_alpha: float | None = _p(None, symbol="α_r", units="1", check="float(0,1]|none",
+                                    example="1.0", literal=None,
+                                    doc="learning rate of replayed updates; unset: alpha")
+    certain_choice: str = _p("epsilon-greedy", symbol="", units="",
+                             check="choice:greedy|epsilon-greedy",
+                             example='"epsilon-greedy"', literal="greedy",
+                             doc="action once the sweep is certain: the best branch (Algorithm 1), "
+                                 "or ε-greedy on the branches as when uncertain (exploration "
+                                 "survives certainty, so a rat sure of an empty arm still "
+                                 "samples the others)")
+    vstr_lesion: str = _p("evaluation", symbol="", units="",
+                          check="choice:stop-rule|evaluation", example='"evaluation"',
+                          literal="stop-rule",
+                          doc="what a ventral-striatum lesion removes: the sweep's stop rule "
+                              "only, or also the evaluation of the sweep (decisions fall back "
+                              "to the habit values Q(s_t, ·))")
+    vte_measure: str = _p("certainty", symbol="", units="", check="choice:certainty|sweep",
+                          example='"sweep"', literal="certainty",
+                          doc="a decision is VTE when its depth-1 certainty is below "
+                              "SweepCertThr (any agent), or only when it also swept beyond "
+                              "depth 1 (needs a hippocampal model)")
+
+    @classmethod
+    def paper_literal(cls, **changes: Any) -> AgentParams:
+        """The paper-literal reading of every issue-9 mechanism (and the earlier γ = 0.9).
+
+        Each field whose metadata has a ``literal`` value takes it; ``changes`` override.
+        With these settings the loop is bit-identical to hcvstr before issue 9.
+        """
+        kw = {f.name: f.metadata["literal"] for f in dataclasses.fields(cls)
+              if "literal" in f.metadata}
+        kw.update(changes)
+        return cls(**kw)
 
     @property
     def depth_gamma(self) -> float:
@@ -174,13 +245,19 @@ class RewardParams:
                           example='"potential"',
                           doc="potential-based shaping of the Gaussian term (default), or the "
                               "paper's Gaussian term added to each step")
-    shaping_gamma: float = _p(0.9, symbol="γ_Φ", units="1", check="float[0,1]", example="0.9",
-                              doc="γ of the potential-based form (set equal to the agent's gamma)")
+    shaping_gamma: float | None = _p(None, symbol="γ_Φ", units="1", check="float[0,1]|none",
+                                     example="0.9",
+                                     doc="γ of the potential-based form; unset: the agent's gamma "
+                                         "(the only policy-neutral choice)")
     r_wrong: float = _p(0.0, symbol="R_wrong", units="reward", check="float", example="0.0",
                         doc="reward on entering a non-rewarded place that ends a single-choice "
                             "trial")
     max_steps: int = _p(500, symbol="", units="steps", check="int>0", example="500",
                         doc="steps after which an episode is cut off")
+
+    def shaping_gamma_for(self, gamma: float) -> float:
+        """γ_Φ for an agent discounting with ``gamma`` (``shaping_gamma`` or ``gamma``)."""
+        return float(gamma) if self.shaping_gamma is None else float(self.shaping_gamma)
 
     def sigma_for(self, width: int, height: int) -> float:
         """σ for a maze of this size (``sigma`` or a third of the larger side)."""
@@ -213,6 +290,19 @@ class Settings(NamedTuple):
     plan_per_step: bool       #: replay n_plan times after every step
     plan_per_episode: bool    #: replay n_plan × steps after every episode
     plan_after_goal: bool     #: ... only after an episode that reached the goal
+    # -- issue 9: how certainty is read and how decisions read the model's news -----------------
+    cert_form: int            #: certainty_form: 0 margin p1 − p2, 1 entropy
+    beta_td: bool             #: beta_scale == "td": β_eff = β / max(ū, κ·ρ̄)
+    scale_rate: float         #: η, rate of the running means ū, ρ̄ and m̄_T
+    scale_floor: float        #: κ, floor of ū relative to ρ̄
+    terminal_model: bool      #: sweep_terminal == "model"
+    volatile: bool            #: volatility_tau > 0: the model's clock and m̄_T are tracked
+    vol_tau: float            #: τ_vol (0: off)
+    full_backup: bool         #: replay_backup == "full"
+    replay_alpha: float       #: α_r (replay_alpha, or α)
+    read_sweep: bool          #: decisions read the sweep (False: VStr lesion, "evaluation")
+    certain_greedy: bool      #: certain_choice == "greedy": commit to the best branch
+    vte_sweep: bool           #: vte_measure == "sweep": VTE only with a sweep beyond depth 1
 
 
 T = TypeVar("T")
@@ -263,6 +353,8 @@ def _check_value(check: str, value: Any) -> bool:
             if rest == "":
                 return True
             if rest == ">0" and v > 0:
+                return True
+            if rest == ">=0" and v >= 0:
                 return True
             if rest == "<0" and v < 0:
                 return True

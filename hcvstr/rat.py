@@ -22,8 +22,10 @@ single point where the areas are combined into the compiled loop's inputs.
   a transition from or into a silenced cell, so sweeps and replays through those states are lost,
   and the value update there falls back to the model-free sample backup. f = 1 leaves no model:
   no sweep beyond depth 1 and no replay.
-- ``ventral_striatum``: no certainty signal (NaN): sweeps always run to ``max_depth``, then
-  ε-greedy.
+- ``ventral_striatum``: no certainty signal (NaN): sweeps always run to ``max_depth``; with
+  ``vstr_lesion = "evaluation"`` (default) the sweep's predictions are not evaluated either and
+  the rat chooses ε-greedy on its habit values Q(s_t, ·); with ``"stop-rule"`` (the earlier
+  reading) it chooses ε-greedy on the branch sums, i.e. it is ``vte-no-certainty``.
 - ``dorsal_striatum``: no habit values: Q is never learned or replayed, and decisions (and sweeps)
   are scored on the rewards the hippocampal model predicts, r̂(s, a), as in Stoianov et al. 2018.
 """
@@ -58,10 +60,20 @@ from .hippocampus import (
     Hippocampus,
     encode,
     replay,
+    replay_full,
     sweep,
+    volatility_update,
 )
 from .params import AgentParams, ConfigError, Settings, did_you_mean, from_mapping
-from .ventral_striatum import certainty, commits, deliberates
+from .ventral_striatum import (
+    CERT_ENTROPY,
+    CERT_MARGIN,
+    certainty,
+    commits,
+    deliberates,
+    effective_beta,
+    scale_update,
+)
 from .worlds import (
     ACTION_SLOT,
     DX,
@@ -171,11 +183,14 @@ _SQRT2 = np.sqrt(2.0)
 class Values(NamedTuple):
     """The decision values: the dorsal striatum's Q, and V, what decisions are scored on.
 
-    ``V`` is ``Q`` itself, or (dorsal striatum lesioned) the hippocampal model's r̂.
+    ``V`` is ``Q`` itself, or (dorsal striatum lesioned) the hippocampal model's r̂. ``scale``
+    is the ventral striatum's running scales of the values (ū, ρ̄), by which it normalises β
+    (:func:`~hcvstr.ventral_striatum.effective_beta`).
     """
 
-    Q: np.ndarray   #: (n_states, 8) habit values, learned and replayed
-    V: np.ndarray   #: (n_states, 8) values the decisions and sweeps read
+    Q: np.ndarray      #: (n_states, 8) habit values, learned and replayed
+    V: np.ndarray      #: (n_states, 8) values the decisions and sweeps read
+    scale: np.ndarray  #: (2,) ū (running mean |δ|) and ρ̄ (running mean |r|)
 
 
 class Recorder(NamedTuple):
@@ -200,11 +215,16 @@ class Recorder(NamedTuple):
 
 @njit(cache=True, inline="always")
 def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, counts, total,
-            best_slot, multi, done_m, r_hat, st, epsilon, rng, valid, sums, branch):
+            best_slot, multi, done_m, r_hat, reward_m, last_seen, vol, st, beta, epsilon, rng,
+            valid, sums, branch):
     """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``.
 
     The areas combined: the choosable actions now (world), the forward sweep (hippocampus), its
-    certainty (ventral striatum) and the decision rule (dorsal striatum).
+    certainty (ventral striatum) and the decision rule (dorsal striatum). ``beta`` is the
+    effective inverse temperature. Without the sweep's evaluation (``st.read_sweep`` False: a
+    ventral-striatum lesion under ``vstr_lesion = "evaluation"``) the sweep runs, unread, and
+    the action is ε-greedy on V(s_t, ·); with ``st.certain_greedy`` False a certain sweep is
+    followed ε-greedily too (``certain_choice = "epsilon-greedy"``).
     """
     if has_movers:
         choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
@@ -213,12 +233,16 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, c
             valid[i] = choosable_cell[cell, i]
     if st.sweeping:
         depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
-                             st, rng, sums, branch)
-        a = choose(sums, valid, commits(c, st.gate, st.vstr_on, st.sweep_cert_thr), epsilon, rng)
+                             reward_m, last_seen, vol, st, beta, rng, sums, branch)
+        if not st.read_sweep:
+            for i in range(8):
+                sums[i] = V[s, i]
+        certain = st.certain_greedy and commits(c, st.gate, st.vstr_on, st.sweep_cert_thr)
+        a = choose(sums, valid, certain, epsilon, rng)
         return a, depth, c1, c
     for i in range(8):
         sums[i] = V[s, i]
-    c1 = certainty(sums, valid, st.beta) if st.vstr_on else np.nan
+    c1 = certainty(sums, valid, beta, st.cert_form) if st.vstr_on else np.nan
     return choose(sums, valid, False, epsilon, rng), 0, c1, c1
 
 
@@ -250,6 +274,15 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps replays
     follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
 
+    Issue 9's mechanisms, each gated here on a :class:`~hcvstr.params.Settings` flag so that a
+    preset or reading that does not use one does no work for it: the softmax's β is divided by
+    the running TD-error scale when ``st.beta_td``
+    (:func:`~hcvstr.ventral_striatum.effective_beta`; the scales follow every real update,
+    :func:`~hcvstr.ventral_striatum.scale_update`); with ``st.volatile`` the model's clock and
+    mean terminal reward are tracked (:func:`~hcvstr.hippocampus.volatility_update`) and terminal
+    beliefs regress toward it; ``st.full_backup`` replays full model backups
+    (:func:`~hcvstr.hippocampus.replay_full`) at ``st.replay_alpha``.
+
     Parameters
     ----------
     maze : Maze
@@ -280,8 +313,9 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     """
     cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
     mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
-    Q, V = values
-    counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell = model
+    Q, V, scale = values
+    counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
+        last_seen, vol = model
     rec_state = rec.state
     rec_action = rec.action
     rec_reward = rec.reward
@@ -298,8 +332,9 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     ev_action = rec.ev_action
     ev_vte = rec.ev_vte
     max_steps = rewards.max_steps
-    alpha = st.alpha
+    alpha = st.replay_alpha   # Dyna's updates (the real ones read st.alpha)
     gamma = st.gamma
+    rate = st.scale_rate
     has_movers = mv_len.shape[0] > 0
     valid = np.zeros(8, dtype=np.bool_)
     sums = np.zeros(8)
@@ -326,15 +361,20 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
         if t == max_steps and not pending:
             break
         # -- Algorithm 1: choose the action at s ---------------------------------------------------
+        beta = st.beta
+        if st.beta_td:
+            beta = effective_beta(st.beta, scale, st.scale_floor, True)
         a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
-                                  occ, counts, total, best_slot, multi, done_m, r_hat, st,
-                                  epsilon, rng, valid, sums, branch)
+                                  occ, counts, total, best_slot, multi, done_m, r_hat, reward_m,
+                                  last_seen, vol, st, beta, epsilon, rng, valid, sums, branch)
         if pending:
-            complete_sarsa(Q, ps, pa, pr, s, a, st)
+            delta = complete_sarsa(Q, ps, pa, pr, s, a, st)
+            if st.beta_td:
+                scale_update(scale, delta, pr, rate)
             pending = False
         if t == max_steps:
             break            # cut off: that decision only completed SARSA's last update
-        delib = deliberates(c1, st.vstr_on, st.sweep_cert_thr)
+        delib = deliberates(c1, depth, st.vstr_on, st.sweep_cert_thr, st.vte_sweep)
         depth_sum += depth
         if not np.isnan(c):
             cert_sum += c
@@ -373,29 +413,55 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
             rec_reward[t] = r
             rec_collided[t] = hit
         steps = t + 1
+        rpe = 0.0
+        if st.beta_td and not st.learn_q:
+            rpe = r - r_hat[s, a]      # the model's reward prediction error, before encoding
         # -- hippocampus: encode the transition (the lesion gate is inside) --------------------
-        encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi, reward_m,
-               done_m, r_hat, exp_pair, n_exp, alive_cell)
+        encoded = encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi,
+                         reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell)
+        if st.volatile:
+            if encoded:
+                volatility_update(s, a, r, done, last_seen, vol, rate)
+            vol[0] += 1.0              # the model's clock: real steps
         # -- dorsal striatum: learn ----------------------------------------------------------------
         if st.learn_q:
             if uses_model_backup(s, a, multi, st):
-                learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi, done_m, st)
-            elif learn(Q, s, a, r, done, s2, st):
-                pending = True
-                ps = s
-                pa = a
-                pr = r
+                delta = learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi,
+                                          done_m, st)
+                if st.beta_td:
+                    scale_update(scale, delta, r, rate)
+            else:
+                defer, delta = learn(Q, s, a, r, done, s2, st)
+                if defer:
+                    pending = True
+                    ps = s
+                    pa = a
+                    pr = r
+                elif st.beta_td:
+                    scale_update(scale, delta, r, rate)
             if st.plan_per_step:
-                replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                       exp_pair, n_exp, alpha, gamma, rng)
+                if st.full_backup:
+                    replay_full(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
+                                done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha,
+                                gamma, rng)
+                else:
+                    replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
+                           done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma,
+                           rng)
+        elif st.beta_td:               # no habit values: the scale follows the model's errors
+            scale_update(scale, rpe if rpe == rpe else r, r, rate)
         cell = new_cell
         s = s2
         if done:
             reached = new_cell == goal_cell
             break
     if st.learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
-        replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-               exp_pair, n_exp, alpha, gamma, rng)
+        if st.full_backup:
+            replay_full(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
+                        done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma, rng)
+        else:
+            replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                   exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0
     out[S_RETURN] = ret
@@ -579,6 +645,7 @@ class Rat:
         self.hippocampus = Hippocampus(world, place_field_sigma=params.place_field_sigma,
                                        silenced=silenced)
         self.Q = initial_values(world.choosable)
+        self.scale = np.zeros(2)          # the ventral striatum's running scales ū, ρ̄
         self._wire()
         steps = world.rewards.max_steps
         d = max(1, params.max_depth)
@@ -604,6 +671,8 @@ class Rat:
           hippocampal model's predicted rewards r̂;
         - ``learn_q``: whether habit values are learned and replayed at all;
         - ``vstr_on``: whether a certainty signal exists (else NaN, sweeps run to max_depth);
+        - ``read_sweep``: whether decisions read the sweep (a ventral-striatum lesion under
+          ``vstr_lesion = "evaluation"`` removes its evaluation: decisions fall back to V(s_t, ·));
         - ``alive_cell`` (in the hippocampus): which states the model may encode.
         """
         p, pre, les = self.params, self.preset, self.lesion
@@ -617,6 +686,7 @@ class Rat:
         self.plan_per_episode = pre.plans and cadence == "per-episode" and p.n_plan > 0
         self.plan_after_goal = pre.plans and cadence == "after-goal" and p.n_plan > 0
         self.mode = SUCCESSOR_SAMPLE if p.sweep_successor == "sample" else SUCCESSOR_MOST_PROBABLE
+        self.read_sweep = self.vstr_on or p.vstr_lesion == "stop-rule"
 
     def _settings(self) -> Settings:
         """The compiled loop's :class:`Settings` from the wiring and the parameters."""
@@ -629,7 +699,15 @@ class Rat:
             depth_gamma=float(p.depth_gamma), beta=float(p.beta),
             sweep_cert_thr=float(p.sweep_cert_thr), n_plan=int(p.n_plan),
             plan_per_step=bool(self.plan_per_step), plan_per_episode=bool(self.plan_per_episode),
-            plan_after_goal=bool(self.plan_after_goal))
+            plan_after_goal=bool(self.plan_after_goal),
+            cert_form=CERT_ENTROPY if p.certainty_form == "entropy" else CERT_MARGIN,
+            beta_td=p.beta_scale == "td", scale_rate=float(p.td_scale_rate),
+            scale_floor=float(p.td_scale_floor), terminal_model=p.sweep_terminal == "model",
+            volatile=float(p.volatility_tau) > 0.0, vol_tau=float(p.volatility_tau),
+            full_backup=p.replay_backup == "full",
+            replay_alpha=float(p.alpha if p.replay_alpha is None else p.replay_alpha),
+            read_sweep=bool(self.read_sweep), certain_greedy=p.certain_choice == "greedy",
+            vte_sweep=p.vte_measure == "sweep")
 
     # -- episodes ----------------------------------------------------------------------------------
     def run(self, goals: Sequence[str | int], *, epsilons: Sequence[float],
@@ -682,9 +760,9 @@ class Rat:
             table[e] = keys.setdefault(key, len(keys))
         phi_tab = np.array([self._goal_cache[k][0] for k in keys]).reshape(len(keys), w.n_cells)
         term_tab = np.array([self._goal_cache[k][1] for k in keys]).reshape(len(keys), w.n_cells)
-        rewards = w.reward_rule()
+        rewards = w.reward_rule(p.gamma)
         movers = w.mover_state()
-        values = Values(self.Q, self.V)
+        values = Values(self.Q, self.V, self.scale)
         model = self.hippocampus.model
         st = self._settings()
         eps = np.asarray(epsilons, dtype=np.float64)
@@ -713,6 +791,8 @@ class Rat:
                 tr["y"] = w.cell_y[tr["cell"]]
                 tr["deliberated"] = (not self.vstr_on) | (tr["certainty_first"]
                                                           < p.sweep_cert_thr)
+                if p.vte_measure == "sweep":
+                    tr["deliberated"] &= tr["depth"] >= 2
                 traces[e] = tr
             e += done
         return self._history(summaries, chunks, traces)

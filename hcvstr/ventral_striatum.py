@@ -18,7 +18,21 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["certainty", "certainty_bound", "commits", "deliberates", "softmax", "sweep_should_stop"]
+__all__ = [
+    "CERT_MARGIN",
+    "CERT_ENTROPY",
+    "certainty",
+    "certainty_bound",
+    "effective_beta",
+    "scale_update",
+    "softmax",
+    "sweep_should_stop",
+    "commits",
+    "deliberates",
+]
+
+#: Certainty forms: p1 − p2 (the paper's) or 1 − H(p)/log n (tie-robust).
+CERT_MARGIN, CERT_ENTROPY = 0, 1
 
 
 @njit(cache=True, inline="always")
@@ -41,8 +55,8 @@ def _top_two(values, valid):
 
 
 @njit(cache=True, inline="always")
-def certainty(values, valid, beta):
-    """Softmax certainty p1 − p2 of the valid entries of ``values``.
+def certainty(values, valid, beta, form):
+    """Softmax certainty of the valid entries of ``values``.
 
     Parameters
     ----------
@@ -51,13 +65,16 @@ def certainty(values, valid, beta):
     valid : ndarray of bool, shape (n,)
         Which branches exist (choosable first actions).
     beta : float
-        Inverse temperature β.
+        Inverse temperature β (the effective one, see :func:`effective_beta`).
+    form : int
+        :data:`CERT_MARGIN`: p_(1) − p_(2), the paper's; 0 whenever the two best tie.
+        :data:`CERT_ENTROPY`: 1 − H(p)/log n, tie-robust: two equally good moves among eight
+        poor ones give 1 − log 2/log 8 = 2/3, eight equal ones give 0.
 
     Returns
     -------
     float
-        Largest minus second-largest softmax probability; 1.0 when only one branch exists, 0.0
-        when none does or the two best tie.
+        In [0, 1]; 1.0 when only one branch exists, 0.0 when none does.
     """
     n, m1, m2 = _top_two(values, valid)
     if n == 0:
@@ -68,7 +85,54 @@ def certainty(values, valid, beta):
     for i in range(values.shape[0]):
         if valid[i]:
             z += np.exp(beta * (values[i] - m1))
-    return (1.0 - np.exp(beta * (m2 - m1))) / z
+    if form == CERT_MARGIN:
+        return (1.0 - np.exp(beta * (m2 - m1))) / z
+    # H = log z − β·Σ p_i (v_i − m1), with p_i = exp(β(v_i − m1)) / z
+    acc = 0.0
+    for i in range(values.shape[0]):
+        if valid[i]:
+            x = beta * (values[i] - m1)
+            if x > -700.0:
+                acc += np.exp(x) * x
+    h = np.log(z) - acc / z
+    c = 1.0 - h / np.log(n)
+    return min(1.0, max(0.0, c))
+
+
+@njit(cache=True, inline="always")
+def effective_beta(beta, scale, floor, scaled):
+    """The inverse temperature the softmax uses: β, or β / max(ū, κ·ρ̄) when ``scaled``.
+
+    ``scale`` holds the rat's running scales (see :func:`scale_update`): ``scale[0]`` = ū, the
+    running mean of |δ| over real steps; ``scale[1]`` = ρ̄, the running mean of |r|. Both are in
+    reward units and start at the rat's first nonzero |r|, so multiplying every reward by c
+    multiplies ū and ρ̄ by c and leaves β_eff·ΔQ unchanged. The floor κ·ρ̄ keeps β finite once
+    the values have converged (ū → 0). Before any nonzero reward every value is 0 and β itself
+    is used (it multiplies zeros).
+    """
+    if not scaled or scale[1] <= 0.0:
+        return beta
+    u = scale[0]
+    lo = floor * scale[1]
+    if u < lo:
+        u = lo
+    return beta / u
+
+
+@njit(cache=True, inline="always")
+def scale_update(scale, delta, r, rate):
+    """One real step's update of the running scales: ρ̄ ← ρ̄ + η(|r| − ρ̄), ū ← ū + η(|δ| − ū).
+
+    Both start at the first nonzero |r| (the rat's own reward scale; never an absolute constant).
+    """
+    ar = abs(r)
+    if scale[1] <= 0.0:
+        if ar > 0.0:
+            scale[1] = ar
+            scale[0] = ar
+        return
+    scale[1] += rate * (ar - scale[1])
+    scale[0] += rate * (abs(delta) - scale[0])
 
 
 @njit(cache=True, inline="always")
@@ -107,9 +171,11 @@ def commits(cert, gate, vstr_on, sweep_cert_thr):
 
 
 @njit(cache=True, inline="always")
-def deliberates(cert_first, vstr_on, sweep_cert_thr):
+def deliberates(cert_first, depth, vstr_on, sweep_cert_thr, needs_sweep):
     """Whether a decision counts as deliberation (VTE): certainty after depth 1 below threshold.
 
-    Without a ventral striatum (no certainty signal) every decision does.
+    Without a ventral striatum (no certainty signal) every decision does. With ``needs_sweep``
+    (``vte_measure = "sweep"``) only if the sweep also went beyond depth 1 (``depth >= 2``).
     """
-    return (not vstr_on) or cert_first < sweep_cert_thr
+    uncertain = (not vstr_on) or cert_first < sweep_cert_thr
+    return uncertain and (depth >= 2 or not needs_sweep)

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 # hcvstr
-from .params import ConfigError, RewardParams, from_mapping
+from .params import AgentParams, ConfigError, RewardParams, from_mapping
 
 __all__ = [
     "ACTIONS",
@@ -749,11 +749,16 @@ class GridWorld:
         terminal_r[g] = rp.r_goal
         return phi, terminal_r
 
-    def reward_rule(self) -> Rewards:
-        """The reward parameters as the compiled step reads them (:class:`Rewards`)."""
+    def reward_rule(self, gamma: float | None = None) -> Rewards:
+        """The reward parameters as the compiled step reads them (:class:`Rewards`).
+
+        ``gamma`` is the discount of the agent moving here: the potential-based form's γ_Φ
+        follows it unless ``shaping_gamma`` is set (default: the default agent's γ).
+        """
         rp = self.rewards
+        g = AgentParams().gamma if gamma is None else gamma
         return Rewards(float(rp.r_obs), float(rp.r_0), rp.reward_form == "potential",
-                       float(rp.shaping_gamma), int(rp.max_steps))
+                       rp.shaping_gamma_for(g), int(rp.max_steps))
 
     def check_episode(self, goal: str | int, start: str | int = "S", context: int = 0,
                       terminals: Sequence[str | int] | None = None, *, where: str = ""

@@ -20,7 +20,7 @@ from hcvstr.dorsal_striatum import (
     td_update,
 )
 from hcvstr.hippocampus import Hippocampus, expected_max_next
-from hcvstr.ventral_striatum import certainty, softmax, sweep_should_stop
+from hcvstr.ventral_striatum import CERT_MARGIN, certainty, softmax, sweep_should_stop
 from hcvstr.worlds import ACTIONS
 
 N, NE, E, SE, S, SW, W, NW = range(8)
@@ -41,12 +41,12 @@ def test_certainty_is_p1_minus_p2():
     v = np.array([1.0, 0.0, 0, 0, 0, 0, 0, 0])
     valid = np.zeros(8, bool)
     valid[:2] = True
-    assert certainty(v, valid, 1.0) == pytest.approx(math.tanh(0.5))   # (e − 1)/(e + 1)
+    assert certainty(v, valid, 1.0, CERT_MARGIN) == pytest.approx(math.tanh(0.5))  # (e − 1)/(e + 1)
     p = softmax(np.array([2.0, 1.0, -1.0]), 0.5)
     valid[:3] = True
     v[:3] = [2.0, 1.0, -1.0]
-    assert certainty(v, valid, 0.5) == pytest.approx(p[0] - p[1])
-    assert certainty(v, valid, 0.5) == pytest.approx(
+    assert certainty(v, valid, 0.5, CERT_MARGIN) == pytest.approx(p[0] - p[1])
+    assert certainty(v, valid, 0.5, CERT_MARGIN) == pytest.approx(
         (1 - math.exp(-0.5)) / (1 + math.exp(-0.5) + math.exp(-1.5)))
 
 
@@ -54,11 +54,11 @@ def test_certainty_edge_cases():
     v = np.array([3.0, 3.0, 1.0, 0, 0, 0, 0, 0])
     one = np.zeros(8, bool)
     one[2] = True
-    assert certainty(v, one, 1.0) == 1.0                      # a single branch is certain
+    assert certainty(v, one, 1.0, CERT_MARGIN) == 1.0  # a single branch is certain
     two = np.zeros(8, bool)
     two[:2] = True
-    assert certainty(v, two, 1.0) == 0.0                      # the best two tie
-    assert certainty(v, np.zeros(8, bool), 1.0) == 0.0
+    assert certainty(v, two, 1.0, CERT_MARGIN) == 0.0  # the best two tie
+    assert certainty(v, np.zeros(8, bool), 1.0, CERT_MARGIN) == 0.0
     assert sweep_should_stop(0.2, 0.2) and not sweep_should_stop(0.19, 0.2)
 
 

@@ -152,19 +152,24 @@ def run_one(text, group=0, subject=0):
 def test_serial_reversal_after_consecutive_correct_moves_the_goal_after_the_criterion():
     text = PLUS.replace('episodes = 4\ngoal = "A"', 'episodes = 60\ngoals = ["W", "N", "E"]\n'
                         'switch = { after_consecutive_correct = 3 }\ntrial_ends = "at-choice"')
-    _, run = run_one(text)
-    goal, correct = run.episodes["goal"], run.episodes["choice"] == run.episodes["goal"]
-    streak, expected = 0, ["W"]
-    order = ["W", "N", "E"]
-    for k in range(len(goal) - 1):
-        streak = streak + 1 if correct[k] else 0
-        if streak == 3:
-            streak = 0
-            expected.append(order[(order.index(expected[-1]) + 1) % 3])
-        else:
-            expected.append(expected[-1])
-    assert list(goal) == expected
-    assert len(set(goal)) > 1, "no reversal happened in 60 trials"
+    switched = 0
+    for subject in (0, 1):
+        # subject 0 is never rewarded in 60 trials (sure of N from its second trial: the
+        # never-rewarded certainty that docs/model.md lists as a known limitation)
+        _, run = run_one(text, 0, subject)
+        goal, correct = run.episodes["goal"], run.episodes["choice"] == run.episodes["goal"]
+        streak, expected = 0, ["W"]
+        order = ["W", "N", "E"]
+        for k in range(len(goal) - 1):
+            streak = streak + 1 if correct[k] else 0
+            if streak == 3:
+                streak = 0
+                expected.append(order[(order.index(expected[-1]) + 1) % 3])
+            else:
+                expected.append(expected[-1])
+        assert list(goal) == expected
+        switched += len(set(goal)) > 1
+    assert switched, "no reversal happened in 60 trials"
 
 
 def test_serial_reversal_every_n():

@@ -14,6 +14,7 @@ import pytest
 from scipy import stats
 
 from hcvstr import PRESETS, ConfigError, GridWorld, Lesion, Rat
+from hcvstr.params import AgentParams
 from hcvstr.worlds import shortest_path_length
 
 TMAZE = "#######\n#A...B#\n###C###\n###.###\n###S###\n#######"
@@ -36,8 +37,8 @@ def _rat(preset="vte-dyna-q", seed=0, layout=TMAZE, max_steps=100, **kw):
 
 # -- golden trajectories --------------------------------------------------------------------------
 
-def _golden_run(preset):
-    rat = _rat(preset, seed=2024)
+def _golden_run(preset, params=None):
+    rat = _rat(preset, seed=2024, params=params)
     hist = rat.train(12, goal="A", record=[0, 1, 11])
     return {
         "steps": hist.episodes["steps"].tolist(),
@@ -48,15 +49,20 @@ def _golden_run(preset):
     }
 
 
+@pytest.mark.parametrize("defaults", [False, True], ids=["paper-literal", "defaults"])
 @pytest.mark.parametrize("preset", list(PRESETS))
-def test_golden_trajectory(preset):
-    got = _golden_run(preset)
+def test_golden_trajectory(preset, defaults):
+    """The paper-literal settings reproduce hcvstr before issue 9 bit for bit; the defaults
+    (issue 9's mechanisms on) are pinned too, so that a restructuring can prove it changed
+    nothing."""
+    key = f"{preset}@defaults" if defaults else preset
+    got = _golden_run(preset, None if defaults else AgentParams.paper_literal())
     if os.environ.get("HCVSTR_UPDATE_GOLDEN"):
         data = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
-        data[preset] = got
+        data[key] = got
         GOLDEN.parent.mkdir(exist_ok=True)
         GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True))
-    want = json.loads(GOLDEN.read_text())[preset]
+    want = json.loads(GOLDEN.read_text())[key]
     assert got["steps"] == want["steps"]
     assert got["actions"] == want["actions"]
     assert got["depth"] == want["depth"]
@@ -178,13 +184,17 @@ def test_vte_dyna_q_relearns_after_the_goal_moves():
     assert relearned.sum() >= 7
     depth = depth[relearned]
     before, after, late = depth[:, 40:50].mean(), depth[:, 50:55].mean(), depth[:, 90:].mean()
-    assert after > before + 0.5 and late < after               # deliberation returns, then fades
+    # deliberation returns, then fades (a smaller rise with the issue-9 defaults, whose
+    # scale-free certainty saturates in a corridor, than under the paper-literal settings)
+    assert after > before + 0.25 and late < after
 
 
 def test_vte_dyna_q_learns_the_tmaze():
     reached = [_rat("vte-dyna-q", seed=s).train(40, goal="A").episodes for s in range(10)]
     assert np.mean([e["reached_goal"][-10:].mean() for e in reached]) == 1.0
-    assert np.mean([e["steps"][-10:].mean() for e in reached]) < 5.5      # optimum: 5
+    # optimum: 5; the default certain_choice = "epsilon-greedy" keeps exploring when certain
+    # (5.63 measured; under "greedy" it was below 5.5)
+    assert np.mean([e["steps"][-10:].mean() for e in reached]) < 6.0
 
 
 # -- lesions --------------------------------------------------------------------------------------
@@ -225,9 +235,11 @@ def test_partial_hippocampus_lesion_loses_states_from_the_model():
 
 
 def test_ventral_striatum_lesion_removes_certainty_and_sweeps_to_max_depth():
-    """Without certainty the paper's model is exactly its no-certainty variant, but blind."""
-    lesioned = _rat("vte-dyna-q", seed=8, layout=ROOM, lesion={"ventral_striatum": True})
-    variant = _rat("vte-no-certainty", seed=8, layout=ROOM)
+    """With vstr_lesion = "stop-rule" the lesioned model is exactly its no-certainty variant."""
+    stop = {"vstr_lesion": "stop-rule"}
+    lesioned = _rat("vte-dyna-q", seed=8, layout=ROOM, lesion={"ventral_striatum": True},
+                    params=stop)
+    variant = _rat("vte-no-certainty", seed=8, layout=ROOM, params=stop)
     h1, h2 = lesioned.train(25, "G"), variant.train(25, "G")
     np.testing.assert_array_equal(h1.episodes["steps"], h2.episodes["steps"])
     np.testing.assert_array_equal(lesioned.Q, variant.Q)
@@ -293,3 +305,13 @@ def test_a_start_on_a_moving_obstacles_track_is_refused():
     rat = Rat(world, "q-learning", rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match="lies on a moving obstacle's track"):
         rat.run([(8, 1)], epsilons=[0.1], starts=[(5, 1)])
+
+
+def test_ventral_striatum_lesion_by_default_removes_the_sweeps_evaluation():
+    """Default vstr_lesion = "evaluation": the sweep runs unread, choices use Q(s_t, ·)."""
+    lesioned = _rat("vte-dyna-q", seed=8, layout=ROOM, lesion={"ventral_striatum": True})
+    assert not lesioned.read_sweep
+    h = lesioned.train(25, "G")
+    assert np.isnan(h.episodes["certainty_mean"]).all() and h.events["vte"].all()
+    assert h.episodes["sweep_depth_mean"].mean() > 2.0        # the hippocampus still sweeps
+    assert h.episodes["reached_goal"][-5:].all()              # habit values still learn
