@@ -687,6 +687,10 @@ class Rat:
         self.plan_after_goal = pre.plans and cadence == "after-goal" and p.n_plan > 0
         self.mode = SUCCESSOR_SAMPLE if p.sweep_successor == "sample" else SUCCESSOR_MOST_PROBABLE
         self.read_sweep = self.vstr_on or p.vstr_lesion == "stop-rule"
+        # whether anything reads the model's terminal beliefs (sweeps or replays): only then is
+        # volatility tracked, so that a model-free rat does no work for it
+        self.reads_model = self.sweeping or self.plan_per_step or self.plan_per_episode \
+            or self.plan_after_goal
 
     def _settings(self) -> Settings:
         """The compiled loop's :class:`Settings` from the wiring and the parameters."""
@@ -703,7 +707,8 @@ class Rat:
             cert_form=CERT_ENTROPY if p.certainty_form == "entropy" else CERT_MARGIN,
             beta_td=p.beta_scale == "td", scale_rate=float(p.td_scale_rate),
             scale_floor=float(p.td_scale_floor), terminal_model=p.sweep_terminal == "model",
-            volatile=float(p.volatility_tau) > 0.0, vol_tau=float(p.volatility_tau),
+            volatile=float(p.volatility_tau) > 0.0 and self.reads_model,
+            vol_tau=float(p.volatility_tau),
             full_backup=p.replay_backup == "full",
             replay_alpha=float(p.alpha if p.replay_alpha is None else p.replay_alpha),
             read_sweep=bool(self.read_sweep), certain_greedy=p.certain_choice == "greedy",

@@ -82,18 +82,20 @@ def certainty(values, valid, beta, form):
     if n == 1:
         return 1.0
     z = 0.0
-    for i in range(values.shape[0]):
-        if valid[i]:
-            z += np.exp(beta * (values[i] - m1))
     if form == CERT_MARGIN:
+        for i in range(values.shape[0]):
+            if valid[i]:
+                z += np.exp(beta * (values[i] - m1))
         return (1.0 - np.exp(beta * (m2 - m1))) / z
-    # H = log z − β·Σ p_i (v_i − m1), with p_i = exp(β(v_i − m1)) / z
+    # H = log z − β·Σ p_i (v_i − m1), with p_i = exp(β(v_i − m1)) / z; one exp per branch
     acc = 0.0
     for i in range(values.shape[0]):
         if valid[i]:
             x = beta * (values[i] - m1)
+            e = np.exp(x)
+            z += e
             if x > -700.0:
-                acc += np.exp(x) * x
+                acc += e * x
     h = np.log(z) - acc / z
     c = 1.0 - h / np.log(n)
     return min(1.0, max(0.0, c))

@@ -214,3 +214,17 @@ def test_vte_by_sweep_needs_a_hippocampus():
     rat = Rat(world, "vte-dyna-q", {"vte_measure": "certainty"}, {"hippocampus": 1.0},
               rng=np.random.default_rng(0))
     assert rat.train(20, "A").events["vte"].any()
+
+
+def test_a_rat_does_no_work_for_a_mechanism_it_does_not_use():
+    """The running scales and the model's volatility clock are tracked only when read."""
+    world = GridWorld(TMAZE)
+    literal = Rat(world, "vte-dyna-q", AgentParams.paper_literal(), rng=np.random.default_rng(0))
+    literal.train(5, goal="A")
+    assert not literal.scale.any() and not literal.hippocampus.vol.any()
+    model_free = Rat(GridWorld(TMAZE), "sarsa", rng=np.random.default_rng(0))
+    model_free.train(5, goal="A")
+    assert model_free.scale.all() and not model_free.hippocampus.vol.any()
+    default = Rat(GridWorld(TMAZE), "vte-dyna-q", rng=np.random.default_rng(0))
+    default.train(5, goal="A")
+    assert default.scale.all() and default.hippocampus.vol[0] > 0
