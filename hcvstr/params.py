@@ -177,9 +177,11 @@ class AgentParams:
                             example='"full"', literal="sample",
                             doc="replay re-lives one outcome drawn from the counts (literal), or "
                                 "backs up the full model expectation Σ_k P(k|s,a)[r_k + γ max Q]")
-    replay_alpha: float | None = _p(None, symbol="α_r", units="1", check="float(0,1]|none",
+    replay_alpha: float | None = _p(1.0, symbol="α_r", units="1", check="float(0,1]|none",
                                     example="1.0", literal=None,
-                                    doc="learning rate of replayed updates; unset: alpha")
+                                    doc="learning rate of replayed updates (1: each replay "
+                                        "writes the model's backup, value iteration on the "
+                                        "learned map); unset: alpha")
     certain_choice: str = _p("epsilon-greedy", symbol="", units="",
                              check="choice:greedy|epsilon-greedy",
                              example='"epsilon-greedy"', literal="greedy",
