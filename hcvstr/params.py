@@ -173,7 +173,7 @@ class AgentParams:
                                doc="reward beliefs at terminal sites regress toward the running "
                                    "mean terminal reward m̄_T with the time since last sampled, "
                                    "time constant τ; 0: off (literal)")
-    replay_backup: str = _p("sample", symbol="", units="", check="choice:sample|full",
+    replay_backup: str = _p("full", symbol="", units="", check="choice:sample|full",
                             example='"full"', literal="sample",
                             doc="replay re-lives one outcome drawn from the counts (literal), or "
                                 "backs up the full model expectation Σ_k P(k|s,a)[r_k + γ max Q]")
