@@ -22,6 +22,7 @@ def _links(md: str) -> list[str]:
     return re.findall(r"\]\(([^)]+)\)", md)
 
 
+@pytest.mark.slow
 def test_full_report_on_a_complete_dataset(tmp_path):
     path = tmp_path / "sr.nc"
     make_dataset("bett2012_spatial_reversal", n_subjects=4, seed=2).to_netcdf(path)
@@ -53,6 +54,7 @@ def test_full_report_on_a_complete_dataset(tmp_path):
         assert stats_table[col].notna().all(), col
 
 
+@pytest.mark.slow
 def test_report_on_a_bare_dataset_names_what_to_add(tmp_path):
     ds = make_dataset("huang2024_static", n_subjects=3, seed=1, record=())
     ds = ds.isel(subject=np.nonzero(ds["algorithm"].values == "vte-dyna-q")[0])

@@ -34,6 +34,7 @@ def _fit(seed, **effects):
     return stats.mixed_model(planted_trials(seed, **effects), F_MIXED).set_index("term")
 
 
+@pytest.mark.slow
 def test_mixed_model_finds_a_planted_interaction_and_group_effect():
     fits = [_fit(1000 + s, group=1.2, interaction=0.8) for s in SEEDS]
     assert sum(_found(f.loc[T_INTER]) for f in fits) >= MIN_FOUND
@@ -41,6 +42,7 @@ def test_mixed_model_finds_a_planted_interaction_and_group_effect():
     assert np.mean([f.loc[T_INTER, "estimate"] for f in fits]) == pytest.approx(0.8, abs=0.1)
 
 
+@pytest.mark.slow
 def test_mixed_model_finds_nothing_where_nothing_is_planted():
     fits = [_fit(s) for s in SEEDS]
     assert sum(f.loc[T_INTER, "p"] < 0.05 for f in fits) <= MAX_FALSE
@@ -59,6 +61,7 @@ def test_mixed_model_table_is_tidy_with_between_within_df():
     assert t["ci_low"].lt(t["estimate"]).all() and t["ci_high"].gt(t["estimate"]).all()
 
 
+@pytest.mark.slow
 def test_logistic_gee_recovers_a_planted_odds_ratio_and_no_false_one():
     f = "correct ~ C(group, Treatment('lesion'))"
     planted = [stats.logistic_gee(planted_binary(2000 + s, log_odds=1.0), f)

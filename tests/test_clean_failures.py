@@ -51,6 +51,7 @@ def test_an_unwritable_output_is_one_line_and_exit_2(tmp_path, mini, result, cap
     assert _listing(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_analyze_refuses_an_existing_report_directory_without_force(tmp_path, result, capsys):
     rep = tmp_path / "rep"
     rep.mkdir()
@@ -98,6 +99,7 @@ def test_a_closed_pipe_is_quiet():
     assert r.stdout.count("\n") == 1 and r.stderr == "", r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
     out = tmp_path / "run.nc"

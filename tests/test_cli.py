@@ -12,6 +12,7 @@ from hcvstr.protocol import shipped_protocols
 hcvstr = run_hcvstr
 
 
+@pytest.mark.slow
 def test_run_validate_info_exit_0(tmp_path, mini):
     out = tmp_path / "res" / "mini.nc"
     r = hcvstr("run", mini, "-o", out, "--quiet")

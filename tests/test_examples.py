@@ -18,6 +18,7 @@ def test_every_example_is_listed():
     assert sorted(p.name for p in EXAMPLES) == sorted(OUTPUTS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.stem)
 def test_example_runs(script, tmp_path):
     r = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], cwd=tmp_path,

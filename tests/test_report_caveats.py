@@ -5,6 +5,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
+import pytest
 from _analysis_data import make_dataset
 from hcvstr.analysis import report, stats
 from hcvstr.analysis.report import write_report
@@ -38,6 +39,7 @@ def test_the_doc_tables_name_the_refit():
     assert reproduction_tables._test(row).startswith("mixed model")
 
 
+@pytest.mark.slow
 def test_report_md_has_no_nan_and_the_criterion_table_keeps_the_statistics_note(tmp_path):
     path = tmp_path / "sr.nc"
     make_dataset("bett2012_spatial_reversal", n_subjects=3, seed=4).to_netcdf(path)
