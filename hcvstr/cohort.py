@@ -4,7 +4,10 @@ Each subject is an independent job (:func:`subject_job`): its generator derives 
 and its (group, subject) position, so the dataset is identical bit for bit however the jobs are
 spread. Finished subjects are kept in ``<OUT>.parts/`` as they arrive; rerunning the same
 command after an interruption runs only the missing ones. The final file is combined from the
-parts and written atomically; then the parts are removed.
+subjects (those of this run from memory, resumed ones from their parts) and written
+atomically; then the parts are removed. Several protocols can share one pool of worker
+processes (:func:`local_workers`), so that each worker imports hcvstr and loads its compiled
+code once (``hcvstr reproduce`` does).
 
 Examples
 --------
@@ -25,9 +28,11 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -42,7 +47,7 @@ from .protocol import Protocol
 from .task import run_subject
 
 __all__ = ["subject_job", "check_output", "check_writable", "compiled_code_is_cold",
-           "COMPILING", "exit_at_next_interrupt",
+           "COMPILING", "exit_at_next_interrupt", "LocalWorkers", "local_workers",
            "run_cohort", "run_protocol"]
 
 
@@ -51,6 +56,23 @@ def subject_job(protocol: Protocol, subject: int,
     """Run one subject (by its index in the cohort) and return its one-subject dataset."""
     group, index = protocol.subject(subject)
     return subject_dataset(protocol, run_subject(protocol, group, index, progress=progress))
+
+
+#: A worker's CPU time when it last reported (see :func:`_timed_job`).
+_REPORTED_CPU = 0.0
+
+
+def _timed_job(protocol: Protocol, subject: int) -> tuple[xr.Dataset, float]:
+    """:func:`subject_job` in a pool worker, with the worker's CPU seconds since its last report.
+
+    The first report of a worker includes its start (interpreter, imports, loading the
+    compiled code), so the reports of a pool sum to its workers' CPU time while it lives.
+    """
+    global _REPORTED_CPU
+    ds = subject_job(protocol, subject)
+    now = time.process_time()
+    used, _REPORTED_CPU = now - _REPORTED_CPU, now
+    return ds, used
 
 
 #: The line printed before a run that must first compile the model (numba's cache is cold).
@@ -124,7 +146,8 @@ def check_writable(out: Path, expected: str) -> None:
 
 
 def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str | None = None,
-               force: bool = False, progress: bool = True) -> Path:
+               force: bool = False, progress: bool = True,
+               workers: LocalWorkers | None = None) -> Path:
     """Run every subject of the protocol and write the dataset to ``out``.
 
     Parameters
@@ -143,6 +166,9 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
         Overwrite an existing ``out`` (and discard parts of a different run).
     progress : bool, default=True
         Show progress bars (subjects and episodes) on stderr.
+    workers : LocalWorkers, optional
+        A pool of local worker processes to run the subjects on (from :func:`local_workers`),
+        kept for the caller's next run; ``jobs`` and ``scheduler`` are then ignored.
 
     Returns
     -------
@@ -158,7 +184,10 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
     check_output(out, force=force)
     n_ep = protocol.n_episodes
     bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
-    with _workers(jobs, scheduler) as run_subjects:        # bad --scheduler: nothing written
+    fresh: dict[int, xr.Dataset] = {}
+    where = (_shared(workers) if workers is not None        # bad --scheduler: nothing written
+             else _workers(jobs, scheduler))
+    with where as run_subjects:
         store = PartStore(out, run_key(protocol), discard_other=force)
         done = store.done()
         todo = [s for s in range(protocol.n_subjects) if s not in done]
@@ -168,8 +197,11 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
                      desc="episodes", unit="ep", position=1, **bars) as episodes:
             for subject, ds in run_subjects(protocol, todo, episodes.update):
                 store.write(subject, ds)
+                fresh[subject] = ds
                 subjects.update(1)
-    write_atomic(combine(store.read_all(protocol.n_subjects), protocol), out)
+    # a subject of this run as it came (equal to its part read back: tests/test_cohort.py)
+    write_atomic(combine([fresh[s] if s in fresh else store.read(s)
+                          for s in range(protocol.n_subjects)], protocol), out)
     store.remove()
     return out
 
@@ -236,8 +268,7 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
     elif jobs == 1:
         yield _in_process
     else:
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(
-            "spawn"), initializer=_ignore_sigint)
+        pool = _spawn_pool(jobs)
         try:
             yield partial(_on_pool, pool)
         except BaseException:                      # Ctrl-C: stop the running subjects now
@@ -246,6 +277,59 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
             raise
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+@dataclass
+class LocalWorkers:
+    """A pool of local worker processes that several cohort runs share (:func:`local_workers`).
+
+    Attributes
+    ----------
+    jobs : int
+        Worker processes.
+    cpu_s : float
+        CPU seconds its workers have reported so far (each with a finished subject; a worker's
+        first report includes its start), so a caller can time each run's work.
+    """
+
+    jobs: int
+    pool: ProcessPoolExecutor
+    cpu_s: float = 0.0
+
+
+@contextmanager
+def local_workers(jobs: int) -> Iterator[LocalWorkers]:
+    """Local worker processes for several :func:`run_cohort` calls (``workers=``).
+
+    Each worker process imports hcvstr and loads the compiled model once, instead of once per
+    run (about 2 s of CPU per worker and run). Ctrl-C inside the block stops the workers at
+    once, as a run's own pool does.
+
+    Examples
+    --------
+    >>> with local_workers(2) as workers:                                # doctest: +SKIP
+    ...     for name in ("tmaze_reversal", "tmaze_sweep_vs_nosweep"):
+    ...         run_cohort(load_protocol(name), Path(f"{name}.nc"), workers=workers)
+    """
+    pool = _spawn_pool(jobs)
+    try:
+        yield LocalWorkers(jobs, pool)
+    except BaseException:
+        exit_at_next_interrupt()
+        _terminate(pool)
+        raise
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+@contextmanager
+def _shared(workers: LocalWorkers) -> Iterator[Runner]:
+    yield partial(_on_pool, workers.pool, workers=workers)
+
+
+def _spawn_pool(jobs: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_sigint)
 
 
 def _ignore_sigint() -> None:
@@ -286,19 +370,27 @@ def _in_process(protocol: Protocol, todo: list[int],
 
 
 def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
-             progress: Callable[[int], object]) -> Iterator[tuple[int, xr.Dataset]]:
+             progress: Callable[[int], object], workers: LocalWorkers | None = None
+             ) -> Iterator[tuple[int, xr.Dataset]]:
     # the workers start at the first submit: with SIGINT ignored, they never see a Ctrl-C
     # (ignored signals stay ignored in a spawned interpreter, even during its start-up)
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
-        futures = {pool.submit(subject_job, protocol, s): s for s in todo}
+        futures = {pool.submit(_timed_job, protocol, s): s for s in todo}
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
-    for f in as_completed(futures):
-        progress(protocol.n_episodes)
-        yield futures[f], f.result()
+    try:
+        for f in as_completed(futures):
+            ds, cpu = f.result()
+            if workers is not None:
+                workers.cpu_s += cpu
+            progress(protocol.n_episodes)
+            yield futures[f], ds
+    finally:
+        for f in futures:               # a failed run leaves a shared pool idle
+            f.cancel()
 
 
 def _on_dask(client, protocol: Protocol, todo: list[int],

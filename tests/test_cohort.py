@@ -77,6 +77,19 @@ def test_serial_jobs_and_dask_give_identical_datasets(tmp_path, protocol):
 
 
 @pytest.mark.slow
+def test_runs_sharing_a_worker_pool_give_the_datasets_of_serial_runs(tmp_path, protocol):
+    other = protocol.shortened(seed=8)
+    with cohort.local_workers(2) as workers:
+        first = run_cohort(protocol, tmp_path / "a.nc", progress=False, workers=workers)
+        after_first = workers.cpu_s
+        second = run_cohort(other, tmp_path / "b.nc", progress=False, workers=workers)
+        assert 0 < after_first < workers.cpu_s        # every finished subject reports its CPU
+    for path, p in ((first, protocol), (second, other)):
+        serial = run_cohort(p, tmp_path / f"serial-{path.name}", progress=False)
+        xr.testing.assert_identical(without_created(read(serial)), without_created(read(path)))
+
+
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_result(tmp_path, monkeypatch):
     out = tmp_path / "killed.nc"
     parts = tmp_path / "killed.nc.parts"

@@ -42,8 +42,9 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,7 +58,7 @@ from hcvstr.analysis.data import MissingData, open_result
 from hcvstr.analysis.findings import load_findings
 from hcvstr.analysis.measures import trial_table
 from hcvstr.analysis.report import write_report
-from hcvstr.cohort import check_output, run_cohort
+from hcvstr.cohort import LocalWorkers, check_output, local_workers, run_cohort
 from hcvstr.protocol import Protocol, load_protocol
 
 from . import Paper, bett2012, huang2024, scoring, tolman1930
@@ -168,19 +169,6 @@ def _cpu() -> float:
     """CPU seconds so far of this process and of every child process it has waited for."""
     t = os.times()
     return t.user + t.system + t.children_user + t.children_system
-
-
-def _reap(before: set[int], timeout: float = 3.0) -> None:
-    """Wait (briefly) until the child processes started since ``before`` have exited.
-
-    The cohort's worker pool is shut down without waiting; its workers' CPU time counts in
-    :func:`_cpu` only once they are reaped.
-    """
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if not [p for p in multiprocessing.active_children() if p.pid not in before]:
-            return
-        time.sleep(0.02)
 
 
 @dataclass
@@ -366,12 +354,14 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
     written: dict[str, Path] = {}
     try:
         todo: list[_PaperRun] = []
-        for name in names:
-            todo.append(_run_paper(name, plan[name], out, jobs, quick, force, bars, lane,
-                                   progress))
-            while todo and _ready(todo[0]):          # summarise each paper once it is done
-                pr = todo.pop(0)
-                written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty, progress)
+        with _cohort_workers(jobs) as workers:       # started once, for every protocol
+            for name in names:
+                todo.append(_run_paper(name, plan[name], out, jobs, quick, force, bars, lane,
+                                       workers, progress))
+                while todo and _ready(todo[0]):      # summarise each paper once it is done
+                    pr = todo.pop(0)
+                    written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty,
+                                                     progress)
         for pr in todo:
             written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty, progress)
     except BaseException:
@@ -383,13 +373,23 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
     return written
 
 
+@contextmanager
+def _cohort_workers(jobs: int) -> Iterator[LocalWorkers | None]:
+    """The worker processes every protocol's cohort runs on (None with ``jobs == 1``)."""
+    if jobs < 2:
+        yield None
+        return
+    with local_workers(jobs) as workers:
+        yield workers
+
+
 def _ready(pr: _PaperRun) -> bool:
     return all(not isinstance(a, Future) or a.done() for a in pr.analyses)
 
 
 def _run_paper(name: str, items: list[tuple[str, Protocol, Path]], out: Path, jobs: int,
                quick: bool, force: bool, bars: bool, lane: ProcessPoolExecutor | None,
-               progress: Callable[[str], object]) -> _PaperRun:
+               workers: LocalWorkers | None, progress: Callable[[str], object]) -> _PaperRun:
     """Run each protocol of a paper; analyse each dataset (in the lane, or here)."""
     pdir = out / name
     pr = _PaperRun(name, time.monotonic(),
@@ -397,29 +397,42 @@ def _run_paper(name: str, items: list[tuple[str, Protocol, Path]], out: Path, jo
     size = (f"quick: {QUICK_SUBJECTS} subjects per group, episodes × {QUICK_SCALE:g}"
             if quick else "full size")
     progress(f"reproduce {name} ({size}, {len(items)} protocols) -> {pdir}/")
-    for i, (stem, protocol, nc) in enumerate(items, 1):
-        tag = f"[{name} {i}/{len(items)}] {stem}"
-        before = {p.pid for p in multiprocessing.active_children()}
+    runs: list[dict[str, Any] | None] = [None] * len(items)
+    analyses: list[Future | _Analysis | None] = [None] * len(items)
+    for n, i in enumerate(sorted(range(len(items)), key=lambda i: -_work(items[i][1])), 1):
+        stem, protocol, nc = items[i]
+        tag = f"[{name} {n}/{len(items)}] {stem}"
         t0, cpu0 = time.perf_counter(), _cpu()
+        w0 = workers.cpu_s if workers is not None else 0.0
         progress(f"{tag}: run {len(protocol.groups)} groups × {protocol.subjects} rats × "
                  f"{protocol.n_episodes} episodes (seed {protocol.seed}, jobs {jobs})")
-        run_cohort(protocol, nc, jobs=jobs, force=force, progress=bars)
+        run_cohort(protocol, nc, jobs=jobs, force=force, progress=bars, workers=workers)
         t_run = time.perf_counter() - t0
-        _reap(before)
-        cpu_run = _cpu() - cpu0
+        cpu_run = _cpu() - cpu0 + (workers.cpu_s - w0 if workers is not None else 0.0)
         progress(f"{tag}: dataset {nc} in {_fmt_s(t_run)} ({cpu_run:.1f} s CPU)")
-        pr.runs.append(dict(protocol=stem, name=protocol.name, seed=protocol.seed,
-                            groups=[g.name for g in protocol.groups],
-                            subjects=protocol.subjects, episodes=protocol.n_episodes,
-                            episodes_scale=protocol.episodes_scale, dataset=nc.name,
-                            report=f"{stem}/report.md", run_s=round(t_run, 2),
-                            run_cpu_s=round(cpu_run, 2)))
+        runs[i] = dict(protocol=stem, name=protocol.name, seed=protocol.seed,
+                       groups=[g.name for g in protocol.groups],
+                       subjects=protocol.subjects, episodes=protocol.n_episodes,
+                       episodes_scale=protocol.episodes_scale, dataset=nc.name,
+                       report=f"{stem}/report.md", run_s=round(t_run, 2),
+                       run_cpu_s=round(cpu_run, 2))
         args = (name, stem, nc, pdir / stem, jobs, t_run, tag)
         if lane is None:
-            pr.analyses.append(_analyse(*args, progress=progress))
+            analyses[i] = _analyse(*args, progress=progress)
         else:
-            pr.analyses.append(lane.submit(_lane_analyse, *args))
+            analyses[i] = lane.submit(_lane_analyse, *args)
+    pr.runs = [r for r in runs if r is not None]
+    pr.analyses = [a for a in analyses if a is not None]
     return pr
+
+
+def _work(protocol: Protocol) -> int:
+    """A protocol's size for ordering the runs: subjects × episodes × steps allowed per episode.
+
+    The largest runs first, so that the analysis left when the last run ends (the only one
+    nothing overlaps) is a small one; the runs' results do not depend on the order.
+    """
+    return protocol.n_subjects * protocol.n_episodes * protocol.rewards.max_steps
 
 
 def _finish_paper(pr: _PaperRun, out: Path, jobs: int, quick: bool, commit: str,
