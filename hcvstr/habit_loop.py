@@ -30,7 +30,7 @@ from numba import njit
 # hcvstr
 from ._pipeline import Propagating
 from .dorsal_striatum import choose, complete_sarsa, learn, learn_model_based, uses_model_backup
-from .hippocampus import encode, forget, replay, replay_full, volatility_update
+from .hippocampus import encode, forget, predict, replay, replay_full, volatility_update
 from .ventral_striatum import certainty, deliberates, effective_beta, scale_update
 from .worlds import (
     ACTION_SLOT,
@@ -60,7 +60,7 @@ def run_episode_cached(maze, movers, rewards, phi, terminal_r, start_cell, conte
     mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
     Q, V, scale = values
     counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
-        last_seen, vol = model
+        last_seen, vol, pred_next, pred_reward = model
     rec_state = rec.state
     rec_action = rec.action
     rec_reward = rec.reward
@@ -173,6 +173,8 @@ def run_episode_cached(maze, movers, rewards, phi, terminal_r, start_cell, conte
             if st.model_memory > 0 and encoded:
                 forget(s, a, k, counts, total, best_slot, multi, reward_m, r_hat,
                        st.model_memory)
+            if encoded:
+                predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next, pred_reward)
             if st.volatile:
                 if encoded:
                     volatility_update(s, a, r, done, last_seen, vol, rate)
@@ -194,13 +196,13 @@ def run_episode_cached(maze, movers, rewards, phi, terminal_r, start_cell, conte
                 scale_update(scale, delta, r, rate)
         if st.plan_per_step:
             if st.full_backup:
-                replay_full(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                            done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau,
+                replay_full(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                            pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
                             st.replay_alpha, st.gamma, rng)
             else:
                 replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                       exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha, st.gamma,
-                       rng)
+                       pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
+                       st.replay_alpha, st.gamma, rng)
         cell = new_cell
         s = s2
         if done:
@@ -209,11 +211,12 @@ def run_episode_cached(maze, movers, rewards, phi, terminal_r, start_cell, conte
     if st.plan_per_episode or (st.plan_after_goal and reached):
         if st.full_backup:
             replay_full(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
-                        done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha,
-                        st.gamma, rng)
+                        done_m, pred_next, pred_reward, exp_pair, n_exp, last_seen, vol,
+                        st.vol_tau, st.replay_alpha, st.gamma, rng)
         else:
             replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                   exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha, st.gamma, rng)
+                   pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
+                   st.replay_alpha, st.gamma, rng)
     out[0] = steps
     out[1] = 1.0 if reached else 0.0
     out[2] = ret

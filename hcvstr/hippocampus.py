@@ -59,6 +59,7 @@ __all__ = [
     "SUCCESSOR_SAMPLE",
     "encode",
     "forget",
+    "predict",
     "sample_slot",
     "expected_max_next",
     "replay",
@@ -88,6 +89,8 @@ class Model(NamedTuple):
     alive_cell: np.ndarray   #: (n_cells,) bool, place cells not silenced
     last_seen: np.ndarray    #: (n_states, 8) float64, the clock when (s, a) was last sampled
     vol: np.ndarray          #: (3,) float64, the clock, m̄_T, terminal outcomes met (volatility)
+    pred_next: np.ndarray    #: (n_states, 8) int64, s' of the one outcome (-1 ends, -2 several)
+    pred_reward: np.ndarray  #: (n_states, 8) float64, the reward of the most probable outcome
 
 
 # ----------------------------------------------------------------------------------------------
@@ -171,6 +174,26 @@ def forget(s, a, k, counts, total, best_slot, multi, reward, r_hat, memory):
 
 
 @njit(cache=True, inline="always")
+def predict(s, a, succ, best_slot, multi, reward, done_m, pred_next, pred_reward):
+    """Refresh the compact copy of (s, a)'s most probable outcome, after it was encoded.
+
+    ``pred_reward[s, a]`` is the last reward of the most probable outcome; ``pred_next[s, a]``
+    its state s', −1 when it ends the episode, −2 when several outcomes have been seen (then
+    the replay reads the counts). What :func:`replay` reads for a pair with one outcome, in two
+    (n_states, 8) arrays instead of the (n_states, 8, 9) model: the same numbers, closer
+    together in memory. Called after :func:`encode` (and :func:`forget`) encoded (s, a).
+    """
+    b = best_slot[s, a]
+    pred_reward[s, a] = reward[s, a, b]
+    if multi[s, a]:
+        pred_next[s, a] = -2
+    elif done_m[s, a, b]:
+        pred_next[s, a] = -1
+    else:
+        pred_next[s, a] = succ[s, b]
+
+
+@njit(cache=True, inline="always")
 def volatility_update(s, a, r, done, last_seen, vol, rate):
     """Note that (s, a) was sampled now; track the running mean reward of terminal outcomes.
 
@@ -197,7 +220,12 @@ def terminal_belief(s, a, k, reward, last_seen, vol, tau):
     sampled grows: r + (m̄_T − r)·(1 − exp(−Δt/τ)). A site known to be empty slowly becomes
     worth checking again, and a site known to pay slowly becomes less sure.
     """
-    r = reward[s, a, k]
+    return belief(reward[s, a, k], s, a, last_seen, vol, tau)
+
+
+@njit(cache=True, inline="always")
+def belief(r, s, a, last_seen, vol, tau):
+    """:func:`terminal_belief` of a terminal outcome of (s, a) whose last reward was ``r``."""
     if tau <= 0.0 or vol[2] == 0.0:
         return r
     w = 1.0 - np.exp(-(vol[0] - last_seen[s, a]) / tau)
@@ -231,15 +259,16 @@ def sample_slot(s, a, counts, total, best_slot, u):
 
 
 @njit(cache=True, inline="always")
-def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp,
-           last_seen, vol, tau, alpha, gamma, rng):
+def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_next, pred_reward,
+           exp_pair, n_exp, last_seen, vol, tau, alpha, gamma, rng):
     """Dyna planning: n Q-learning updates on uniformly drawn experienced (s, a) via the model.
 
     Algorithm 2, lines 22–26: a random experienced state, a random action taken there, the
     model's outcome s' (drawn from the counts) and its reward; then the Q-learning update on that
     simulated transition, for every preset. A terminal outcome's reward is the model's belief
     (:func:`terminal_belief`; the last reward seen there when ``tau`` is 0). ``alpha`` is the
-    replay learning rate α_r. The arrays are the fields of :class:`Model`.
+    replay learning rate α_r. The arrays are the fields of :class:`Model`; a pair with one
+    outcome is read from its compact copy (``pred_next``, ``pred_reward``: :func:`predict`).
     """
     m = n_exp[0]
     if m == 0:
@@ -248,19 +277,23 @@ def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair
         p = exp_pair[int(rng.random() * m)]
         s = p >> 3
         a = p & 7
-        k = best_slot[s, a]                        # re-live (s, a) in the model
-        if multi[s, a]:
+        nxt = pred_next[s, a]                      # re-live (s, a) in the model
+        if nxt >= 0:
+            target = pred_reward[s, a] + gamma * max_q(Q, nxt)
+        elif nxt == -1:
+            target = belief(pred_reward[s, a], s, a, last_seen, vol, tau)
+        else:                                      # several outcomes: one drawn from the counts
             k = sample_slot(s, a, counts, total, best_slot, rng.random())
-        if done_m[s, a, k]:
-            target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
-        else:
-            target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
+            if done_m[s, a, k]:
+                target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
+            else:
+                target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
         td_update(Q, s, a, target, alpha)
 
 
 @njit(cache=True, inline="always")
-def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp_pair, n_exp,
-                last_seen, vol, tau, alpha, gamma, rng):
+def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_next,
+                pred_reward, exp_pair, n_exp, last_seen, vol, tau, alpha, gamma, rng):
     """Dyna planning with full model backups (``replay_backup = "full"``).
 
     As :func:`replay`, but a replayed (s, a) with several outcomes seen is backed up by the
@@ -275,7 +308,12 @@ def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp
         p = exp_pair[int(rng.random() * m)]
         s = p >> 3
         a = p & 7
-        if multi[s, a]:
+        nxt = pred_next[s, a]
+        if nxt >= 0:
+            target = pred_reward[s, a] + gamma * max_q(Q, nxt)
+        elif nxt == -1:
+            target = belief(pred_reward[s, a], s, a, last_seen, vol, tau)
+        else:
             acc = 0.0
             for k in range(counts.shape[2]):
                 c = counts[s, a, k]
@@ -285,12 +323,6 @@ def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp
                     else:
                         acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
             target = acc / total[s, a]
-        else:
-            k = best_slot[s, a]
-            if done_m[s, a, k]:
-                target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
-            else:
-                target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
         td_update(Q, s, a, target, alpha)
 
 
@@ -376,9 +408,25 @@ def replay_plus(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp
         td_update(Q, s, a, target, alpha)
 
 
+class SweepScratch(NamedTuple):
+    """The working arrays of :func:`sweep` (one set per rat and episode)."""
+
+    cur: np.ndarray     #: int64 (8,)
+    prev: np.ndarray    #: int64 (8,)
+    held: np.ndarray    #: float (8,)
+    acc: np.ndarray     #: float (8,)
+
+
+@njit(cache=True)
+def sweep_scratch():
+    """A fresh :class:`SweepScratch`."""
+    return SweepScratch(np.empty(8, dtype=np.int64), np.empty(8, dtype=np.int64),
+                        np.empty(8), np.empty(8))
+
+
 @njit(cache=True, inline="always")
 def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat, reward,
-          last_seen, vol, st, beta, rng, sums, branch):
+          last_seen, vol, st, beta, rng, sums, branch, scratch):
     """Algorithm 1's forward sweep from state ``s``.
 
     Parameters
@@ -440,6 +488,9 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
     branch : ndarray of int64, shape (8, max_depth)
         Output: state of branch i after depth j+1 (-1 once the branch has stopped), i.e. the
         theta sequence of each branch.
+    scratch : SweepScratch
+        Working arrays, allocated once by the caller (:func:`sweep_scratch`), so that a sweep
+        allocates nothing.
 
     Returns
     -------
@@ -461,10 +512,13 @@ def sweep(s, valid_now, V, succ, counts, total, best_slot, multi, done_m, r_hat,
     sweep_cert_thr = st.sweep_cert_thr
     gate = st.gate
     vstr_on = st.vstr_on
-    cur = np.empty(8, dtype=np.int64)
-    prev = np.empty(8, dtype=np.int64)
-    held = np.full(8, np.nan)        # value an ended branch keeps adding (NaN: not ended)
-    acc = np.zeros(8)                # lookahead: discounted predicted rewards along the branch
+    cur = scratch.cur                # state each branch is at (-1: stopped)
+    prev = scratch.prev              # the branch's last action (its reverse is not taken)
+    held = scratch.held              # value an ended branch keeps adding (NaN: not ended)
+    acc = scratch.acc                # lookahead: discounted predicted rewards along the branch
+    for i in range(8):
+        held[i] = np.nan
+        acc[i] = 0.0
     for j in range(branch.shape[1]):
         for i in range(8):
             branch[i, j] = -1
@@ -597,6 +651,10 @@ class Hippocampus:
     vol : ndarray of float64, shape (3,)
         The clock, the running mean reward of terminal outcomes m̄_T, and how many terminal
         outcomes were met (see :func:`volatility_update`).
+    pred_next, pred_reward : ndarray, shape (n_states, 8)
+        A compact copy of each pair's most probable outcome, which the replay reads
+        (:func:`predict`): its state (−1: it ends the episode; −2: several outcomes seen) and
+        its last reward. Derived from the arrays above; measured: Dyna-Q NN % faster.
     """
 
     def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
@@ -617,6 +675,8 @@ class Hippocampus:
         self.alive_cell = np.ones(world.n_cells, dtype=np.bool_)
         self.last_seen = np.zeros((ns, 8), dtype=np.float64)
         self.vol = np.zeros(3, dtype=np.float64)
+        self.pred_next = np.full((ns, 8), -1, dtype=np.int64)
+        self.pred_reward = np.zeros((ns, 8), dtype=np.float64)
         if silenced is not None:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 
@@ -661,6 +721,8 @@ class Hippocampus:
                 for k in kept:
                     acc += self.counts[s, a, k] * self.reward[s, a, k]
                 self.r_hat[s, a] = acc / self.total[s, a]
+            predict(s, a, w.succ, self.best_slot, self.multi, self.reward, self.done,
+                    self.pred_next, self.pred_reward)
         pairs = self.exp_pair[:self.n_exp[0]]
         keep = pairs[(self.total > 0).reshape(-1)[pairs]]
         self.exp_pair[:] = 0
@@ -672,7 +734,7 @@ class Hippocampus:
         """The learned state as one :class:`Model` (the arrays themselves, not copies)."""
         return Model(self.counts, self.total, self.best_slot, self.multi, self.reward, self.done,
                      self.r_hat, self.exp_pair, self.n_exp, self.alive_cell, self.last_seen,
-                     self.vol)
+                     self.vol, self.pred_next, self.pred_reward)
 
     @property
     def n_experienced(self) -> int:
@@ -694,6 +756,9 @@ class Hippocampus:
         if encoded and self.model_memory > 0:
             forget(s, a, k, self.counts, self.total, self.best_slot, self.multi, self.reward,
                    self.r_hat, self.model_memory)
+        if encoded:
+            predict(s, a, w.succ, self.best_slot, self.multi, self.reward, self.done,
+                    self.pred_next, self.pred_reward)
 
     def transition_probabilities(self, s: int, a: int) -> dict[int, float]:
         """P(s'|s,a) from the counts, as ``{s': p}`` (empty if (s, a) was never tried)."""
@@ -791,7 +856,7 @@ class Hippocampus:
         depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
                              self.total, self.best_slot, self.multi, self.done, self.r_hat,
                              self.reward, self.last_seen, self.vol, st, float(beta), rng, sums,
-                             branch)
+                             branch, sweep_scratch())
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 

@@ -72,11 +72,13 @@ from .hippocampus import (
     Hippocampus,
     encode,
     forget,
+    predict,
     replay,
     replay_full,
     replay_plus,
     store_untried,
     sweep,
+    sweep_scratch,
     volatility_update,
 )
 from .params import AgentParams, ConfigError, RewardParams, Settings, did_you_mean, from_mapping
@@ -242,7 +244,7 @@ class Recorder(NamedTuple):
 @njit(cache=True, inline="always")
 def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, counts, total,
             best_slot, multi, done_m, r_hat, reward_m, last_seen, vol, st, beta, epsilon, rng,
-            valid, sums, branch):
+            valid, sums, branch, scratch):
     """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``.
 
     The areas combined: the choosable actions now (world), the forward sweep (hippocampus), its
@@ -259,7 +261,7 @@ def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, c
             valid[i] = choosable_cell[cell, i]
     if st.sweeping:
         depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
-                             reward_m, last_seen, vol, st, beta, rng, sums, branch)
+                             reward_m, last_seen, vol, st, beta, rng, sums, branch, scratch)
         if not st.read_sweep:
             for i in range(8):
                 sums[i] = V[s, i]
@@ -344,7 +346,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
     Q, V, scale = values
     counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
-        last_seen, vol = model
+        last_seen, vol, pred_next, pred_reward = model
     rec_state = rec.state
     rec_action = rec.action
     rec_reward = rec.reward
@@ -368,6 +370,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     valid = np.zeros(8, dtype=np.bool_)
     sums = np.zeros(8)
     branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
+    scratch = sweep_scratch()
     offset = context * n_cells
     cell = start_cell
     s = offset + cell
@@ -395,7 +398,8 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
             beta = effective_beta(st.beta, scale, st.scale_floor, True)
         a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
                                   occ, counts, total, best_slot, multi, done_m, r_hat, reward_m,
-                                  last_seen, vol, st, beta, epsilon, rng, valid, sums, branch)
+                                  last_seen, vol, st, beta, epsilon, rng, valid, sums, branch,
+                                  scratch)
         if pending:
             delta = complete_sarsa(Q, ps, pa, pr, s, a, st)
             if st.beta_td:
@@ -450,6 +454,8 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
                          reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell)
         if st.model_memory > 0 and encoded:
             forget(s, a, k, counts, total, best_slot, multi, reward_m, r_hat, st.model_memory)
+        if encoded:
+            predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next, pred_reward)
         if st.dyna_plus and encoded:
             store_untried(s, a, total, r_hat, exp_pair, n_exp)
         if st.volatile:
@@ -479,12 +485,12 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
                                 gamma, st.kappa, st.full_backup, rng)
                 elif st.full_backup:
                     replay_full(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                                done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha,
-                                gamma, rng)
+                                done_m, pred_next, pred_reward, exp_pair, n_exp, last_seen, vol,
+                                st.vol_tau, alpha, gamma, rng)
                 else:
-                    replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                           done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma,
-                           rng)
+                    replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                           pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
+                           alpha, gamma, rng)
         elif st.beta_td:               # no habit values: the scale follows the model's errors
             scale_update(scale, rpe if rpe == rpe else r, r, rate)
         cell = new_cell
@@ -499,10 +505,12 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
                         st.kappa, st.full_backup, rng)
         elif st.full_backup:
             replay_full(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
-                        done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma, rng)
+                        done_m, pred_next, pred_reward, exp_pair, n_exp, last_seen, vol,
+                        st.vol_tau, alpha, gamma, rng)
         else:
             replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                   exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma, rng)
+                   pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha,
+                   gamma, rng)
     out[S_STEPS] = steps
     out[S_REACHED] = 1.0 if reached else 0.0
     out[S_RETURN] = ret

@@ -112,8 +112,9 @@ def test_full_backup_by_hand():
     Q = np.zeros((world.n_states, 8))
     Q[s_west, 1] = 2.0
     m = hc.model
-    args = (world.succ, m.counts, m.total, m.best_slot, m.multi, m.reward, m.done, m.exp_pair,
-            m.n_exp, m.last_seen, m.vol, 0.0, 1.0, 0.9)          # τ 0, α_r = 1: Q = the target
+    args = (world.succ, m.counts, m.total, m.best_slot, m.multi, m.reward, m.done, m.pred_next,
+            m.pred_reward, m.exp_pair, m.n_exp, m.last_seen, m.vol, 0.0, 1.0, 0.9)
+    # τ 0, α_r = 1: Q = the target
     rng = np.random.default_rng(0)
     replay_full(1, Q, *args, rng)
     assert Q[s, a] == pytest.approx(0.75 * (-0.1 + 0.9 * 2.0) + 0.25 * 10.0)
