@@ -3,12 +3,14 @@ sequences, and a rat that believes a newly blocked corridor after a few bumps.""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from hcvstr import GridWorld
+from hcvstr import AgentParams, GridWorld
 from hcvstr.cohort import run_protocol
 from hcvstr.hippocampus import Hippocampus
 from hcvstr.protocol import parse_protocol
+from hcvstr.rat import Rat
 from hcvstr.worlds import ACTION_SLOT, STAY_SLOT
 from tests.test_protocol_keys import DETOUR
 
@@ -91,3 +93,60 @@ def test_memory_zero_is_the_default_count_model():
     from hcvstr.params import AgentParams
     assert AgentParams().model_memory == 0
     assert AgentParams.paper_literal().model_memory == 0
+
+
+# -- the compact copy the replay reads (pred_next, pred_reward) follows the model -----------------
+
+def _derived(h):
+    """pred_next / pred_reward as defined from the full model, where a pair was tried."""
+    tried = h.total > 0
+    b = np.maximum(h.best_slot, 0)
+    s = np.arange(h.total.shape[0])[:, None]
+    a = np.arange(8)[None, :]
+    nxt = np.where(h.multi, -2, np.where(h.done[s, a, b], -1, h.world.succ[s, b]))
+    return tried, nxt, h.reward[s, a, b]
+
+
+def _assert_copy_exact(h):
+    tried, nxt, r = _derived(h)
+    np.testing.assert_array_equal(h.pred_next[tried], nxt[tried])
+    np.testing.assert_array_equal(h.pred_reward[tried], r[tried])
+
+
+def test_the_compact_copy_follows_encode_forget_and_silence_exactly():
+    h, s, s2 = _pair(1)                       # M = 1: the last outcome only
+    h.observe(s, E, s2, -0.1, False)
+    assert (h.pred_next[s, E], h.pred_reward[s, E]) == (s2, -0.1)
+    h.observe(s, E, s, -1.0, False)           # bumped: the passage is forgotten
+    assert (h.pred_next[s, E], h.pred_reward[s, E]) == (s, -1.0)
+    h2, s, s2 = _pair(0)
+    h2.observe(s, E, s2, -0.1, False)
+    h2.observe(s, E, s, -1.0, False)          # two outcomes held: the replay reads the counts
+    assert h2.pred_next[s, E] == -2
+    a_state = h2.world.state(h2.world.cell("A"))
+    h2.observe(s2, E, a_state, 10.0, True)    # ends the episode
+    assert (h2.pred_next[s2, E], h2.pred_reward[s2, E]) == (-1, 10.0)
+    _assert_copy_exact(h2)
+    silenced = np.zeros(h2.world.n_cells, dtype=bool)
+    silenced[h2.world.cell((2, 1))] = True    # the passage's cell: (s, E) keeps only the bump
+    h2.silence(silenced)
+    assert (h2.pred_next[s, E], h2.pred_reward[s, E]) == (s, -1.0)
+    _assert_copy_exact(h2)
+
+
+@pytest.mark.parametrize("memory", [0, 2])
+@pytest.mark.parametrize("preset", ["dyna-q", "vte-dyna-q"])
+def test_compiled_runs_keep_the_compact_copy_equal_to_the_model(preset, memory):
+    """Moving obstacles (several outcomes per pair), bounded memory, a lesion from mid-run."""
+    w = GridWorld("##########\n#S.......#\n#........#\n#........#\n#......G.#\n##########",
+                  rewards={"max_steps": 60},
+                  movers=[{"size": [1, 1], "track": [[3, 2], [7, 2]], "speed": 0.5}])
+    rat = Rat(w, preset, AgentParams(model_memory=memory), {"hippocampus": 0.3},
+              rng=np.random.default_rng(5), lesion_active=False)
+    rat.train(20, "G")
+    assert rat.hippocampus.multi.any()
+    _assert_copy_exact(rat.hippocampus)
+    rat.activate_lesion()
+    _assert_copy_exact(rat.hippocampus)
+    rat.train(10, "G")
+    _assert_copy_exact(rat.hippocampus)
