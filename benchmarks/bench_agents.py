@@ -16,7 +16,10 @@ is compared runs in one process, interleaved: in each round every contestant doe
 and the median over rounds is printed, so that a busy machine moves the rates more than the ratios.
 The contestants are this checkout (``hcvstr``), optionally another checkout (``--compare``, loaded
 under another package name), and for SARSA, Q-learning and Dyna-Q the minimal reference
-implementation of the same work (:mod:`reference_model_free`). Targets (issues 9 and 12): dyna-q ≥
+implementation of the same work (:mod:`reference_model_free`), and this checkout once more with
+the ventral striatum lesioned (``no-certainty``: the same decisions, bit for bit, without the
+softmax certainty every decision computes for the dataset's ``certainty_mean``,
+``deliberation_fraction`` and events), which shows what that certainty costs. Targets (issues 9 and 12): dyna-q ≥
 1,000,000 and vte-dyna-q ≥ 300,000 env-steps/s on an idle core; SARSA and Q-learning within 1.5× of
 the reference, Dyna-Q within 1.1×.
 
@@ -128,7 +131,7 @@ class _Contestant:
         return n, time.process_time() - t0
 
 
-def _hcvstr_contestant(label: str, pkg) -> _Contestant:
+def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None) -> _Contestant:
     # this checkout's defaults for every parameter the other checkout knows, so that both do
     # the same work when a default has changed since (e.g. beta)
     known = {f.name for f in dataclasses.fields(pkg.AgentParams)}
@@ -137,7 +140,7 @@ def _hcvstr_contestant(label: str, pkg) -> _Contestant:
 
     def make(preset, seed):
         world = pkg.GridWorld(maze_30(), rewards={"max_steps": 2000})
-        return pkg.Rat(world, preset, params, rng=np.random.default_rng(seed))
+        return pkg.Rat(world, preset, params, lesion, rng=np.random.default_rng(seed))
     return _Contestant(label, make)
 
 
@@ -157,11 +160,14 @@ def bench_speed(presets, rounds: int, compare: Path | None) -> dict:
         other = load_checkout(compare, "hcvstr_compare")
         contestants.append(_hcvstr_contestant(f"compare({compare.name})", other))
     ref = _reference_contestant()
+    # the model-free presets once more without the ventral striatum's certainty (a lesion that
+    # changes no decision of theirs): what the certainty the dataset records costs per step
+    no_cert = _hcvstr_contestant("no-certainty", hcvstr, {"ventral_striatum": True})
     results = {}
     for preset in presets:
         # a preset the other checkout does not have (e.g. one added since) runs without it
         field = [c for c in contestants if c.label == "hcvstr" or preset in other.PRESETS]
-        field += [ref] if preset in MODEL_FREE else []
+        field += [ref, no_cert] if preset in MODEL_FREE else []
         blocks = 40 if preset in ("sarsa", "q-learning") else 12
         rates: dict[str, list[float]] = {c.label: [] for c in field}
         for r in range(rounds):

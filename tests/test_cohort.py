@@ -116,6 +116,18 @@ def test_killed_run_resumes_to_the_same_result(tmp_path, monkeypatch):
     xr.testing.assert_identical(without_created(read(fresh)), without_created(read(out)))
 
 
+def test_a_part_reads_back_to_the_subject_it_kept(tmp_path, protocol):
+    """Parts are written for speed (uncompressed, text as characters); the run's file is the same
+    whether a subject comes from memory or from its part (as when a run resumes)."""
+    store = PartStore(tmp_path / "p.nc", run_key(protocol))
+    fresh = [subject_job(protocol, s) for s in range(protocol.n_subjects)]
+    for s, ds in enumerate(fresh):
+        store.write(s, ds)
+    xr.testing.assert_identical(without_created(combine(fresh, protocol)),
+                                without_created(combine(store.read_all(protocol.n_subjects),
+                                                        protocol)))
+
+
 def test_parts_of_another_run_are_refused_unless_forced(tmp_path, protocol):
     out = tmp_path / "x.nc"
     PartStore(out, "another-run")
