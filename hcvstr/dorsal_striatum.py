@@ -85,9 +85,12 @@ def initial_values(choosable: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def max_q(Q, s):
-    """max_a Q[s, a] (never-choosable actions hold −∞, so they never win)."""
+    """max_a Q[s, a] (never-choosable actions hold −∞, so they never win).
+
+    Rows have the 8 moves' columns; the literal bound lets the compiler unroll the loop.
+    """
     m = Q[s, 0]
-    for a in range(1, Q.shape[1]):
+    for a in range(1, 8):
         if Q[s, a] > m:
             m = Q[s, a]
     return m
@@ -206,11 +209,14 @@ def pick_tied(values, valid, best, j):
 
 @njit(cache=True, inline="always")
 def row_greedy_ties(V, s, exclude):
-    """:func:`greedy_ties` over row s of V, skipping one action (-1: none) and −∞ entries."""
+    """:func:`greedy_ties` over row s of V, skipping one action (-1: none) and −∞ entries.
+
+    Rows have the 8 moves' columns (a literal bound: the compiler unrolls the loop).
+    """
     best = -np.inf
     arg = -1
     n = 0
-    for a in range(V.shape[1]):
+    for a in range(8):
         v = V[s, a]
         if a == exclude or v == -np.inf:
             continue
@@ -226,7 +232,7 @@ def row_greedy_ties(V, s, exclude):
 @njit(cache=True, inline="always")
 def row_pick_tied(V, s, exclude, best, j):
     """The j-th action of row s (skipping ``exclude``) whose value equals ``best``."""
-    for a in range(V.shape[1]):
+    for a in range(8):
         if a != exclude and V[s, a] == best:
             if j == 0:
                 return a

@@ -72,7 +72,7 @@ def test_epsilon_schedule_is_linear_from_start_to_final():
 
 
 def test_td_update_and_targets():
-    Q = np.array([[0.5, 2.0, -np.inf, 1.0]])
+    Q = np.array([[0.5, 2.0, -np.inf, 1.0, -np.inf, 0.0, 1.5, -3.0]])      # a row: 8 moves
     delta = td_update(Q, 0, 0, 1.0, 0.1)
     assert delta == 0.5 and Q[0, 0] == pytest.approx(0.55)
     assert max_q(Q, 0) == 2.0                                # −∞ (never choosable) never wins
