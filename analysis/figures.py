@@ -24,8 +24,10 @@ from __future__ import annotations
 
 # basic
 import contextlib
+import io
 import warnings
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 # framework
@@ -251,13 +253,97 @@ def _new(ax, fig, figsize, ncols: int = 1):
     return fig, axes
 
 
+#: Characters every embedded font subset holds (printable ASCII), so that the font a PDF embeds
+#: does not depend on which figures the process drew before it.
+_BASE_CHARS = "".join(chr(c) for c in range(0x20, 0x7F))
+
+
+@dataclass(frozen=True)
+class _FontSubset:
+    """One font's subset as embedded in PDF / PS files: the glyphs, the font file, the map."""
+
+    glyphs: frozenset
+    data: bytes
+    glyph_index_map: dict
+
+
+#: ``(font path, face index)`` → the subset of that font this process embeds in every PDF.
+_SUBSETS: dict[tuple[str, int], _FontSubset] = {}
+
+
+def _font_subset(fontfile, glyphs):
+    """``_backend_pdf_ps.get_glyphs_subset`` that subsets each font once per process.
+
+    Matplotlib subsets the TrueType font anew for every PDF it writes (fontTools parses the
+    font's layout tables each time: about 0.2 s per font and file, half the cost of a PDF).
+    Here the subset holds printable ASCII plus every glyph any figure of this process asked
+    for; a figure that needs a glyph outside it makes the subset again, with that glyph added.
+    The PDF shows the same glyph outlines and widths; its font file has the glyphs of the
+    other figures too (a few kB).
+    """
+    from fontTools.ttLib import TTFont
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    from matplotlib.ft2font import FT2Font
+
+    key = (str(fontfile), int(getattr(fontfile, "face_index", 0)))
+    glyphs = {int(g) for g in glyphs}
+    have = _SUBSETS.get(key)
+    if have is None or not glyphs <= have.glyphs:
+        base = set() if have is not None else {
+            g for c, g in FT2Font(key[0], face_index=key[1]).get_charmap().items()
+            if chr(c) in _BASE_CHARS}
+        want = glyphs | base | (have.glyphs if have is not None else set())
+        with _ORIGINAL_SUBSET(fontfile, want) as made:
+            data = pdf_ps.font_as_file(made.font).getvalue()
+            have = _FontSubset(frozenset(want), data, dict(made.glyph_index_map))
+        _SUBSETS[key] = have
+    return pdf_ps.SubsetResults(TTFont(io.BytesIO(have.data)), have.glyph_index_map)._as_cm()
+
+
+def _original_subset():
+    """Matplotlib's own ``get_glyphs_subset``, or None where its private API differs."""
+    try:
+        from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    except ImportError:  # pragma: no cover
+        return None
+    import inspect
+
+    fn = getattr(pdf_ps, "get_glyphs_subset", None)
+    # matplotlib >= 3.11: get_glyphs_subset(fontfile: FontPath, glyphs: set of glyph indices)
+    ok = (fn is not None and hasattr(pdf_ps, "SubsetResults") and hasattr(pdf_ps, "font_as_file")
+          and list(inspect.signature(fn).parameters) == ["fontfile", "glyphs"])
+    return fn if ok else None
+
+
+_ORIGINAL_SUBSET = _original_subset()
+
+
+@contextlib.contextmanager
+def _subset_fonts_once() -> Iterator[None]:
+    """Within this context matplotlib's PDF / PS backends subset each font once (restored)."""
+    if _ORIGINAL_SUBSET is None:
+        yield
+        return
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    pdf_ps.get_glyphs_subset = _font_subset
+    try:
+        yield
+    finally:
+        pdf_ps.get_glyphs_subset = _ORIGINAL_SUBSET
+
+
 def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
-    """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths."""
+    """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths.
+
+    PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
+    (:func:`_font_subset`).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    with print_style():
+    with print_style(), _subset_fonts_once():
         for f in formats:
             p = out / f"{name}.{f}"
             fig.savefig(p, dpi=dpi, format=f)

@@ -88,3 +88,44 @@ def test_figures_without_their_data_say_what_to_add():
         F.zidphi_distribution(t)
     with pytest.raises(MissingData, match="vte-dyna-q"):
         F.sweep_certainty(t.assign(sweep_depth_mean=0.0, certainty_mean=np.nan))
+
+
+def test_pdf_font_subset_is_made_once_and_keeps_every_glyph(tmp_path):
+    """The once-per-process font subset maps each glyph a PDF asks for to the same outline."""
+    from fontTools.ttLib import TTFont
+    from matplotlib import font_manager
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    from matplotlib.font_manager import FontPath
+    from matplotlib.ft2font import FT2Font
+
+    if F._ORIGINAL_SUBSET is None:
+        pytest.skip("this matplotlib's PDF backend has another private API: nothing patched")
+    path = font_manager.findfont("DejaVu Sans")
+    charmap = FT2Font(path).get_charmap()
+    original = TTFont(path)
+    order = original.getGlyphOrder()
+
+    def same(text):
+        glyphs = {charmap[ord(c)] for c in text}
+        with F._font_subset(FontPath(path, 0), glyphs) as sub:
+            new_order = sub.font.getGlyphOrder()
+            for g in glyphs:
+                a, b = order[g], new_order[sub.glyph_index_map[g]]
+                assert original["hmtx"][a] == sub.font["hmtx"][b]
+                ga, gb = original["glyf"][a], sub.font["glyf"][b]
+                assert ga.getCoordinates(original["glyf"])[0] == gb.getCoordinates(
+                    sub.font["glyf"])[0]
+            return len(new_order)
+
+    F._SUBSETS.clear()
+    n_ascii = same("path length")
+    assert same("VTE 0.25") == n_ascii                  # inside printable ASCII: no new subset
+    assert same("×Δφ–") > n_ascii                        # outside: made again, glyphs added
+    assert same("path length ×") == same("×Δφ–")         # and kept
+    # save_figure patches matplotlib only while it writes, and the PDF embeds TrueType
+    fig = Figure(figsize=(2, 1))
+    fig.text(0.1, 0.5, "sham × lesion: Δφ")
+    (pdf,) = F.save_figure(fig, tmp_path, "font", formats=("pdf",))
+    assert pdf_ps.get_glyphs_subset is F._ORIGINAL_SUBSET
+    data = pdf.read_bytes()
+    assert b"/FontFile2" in data and b"/CIDFontType2" in data
