@@ -217,11 +217,16 @@ def bootstrap_band(values: np.ndarray, *, level: float = 0.95, n_boot: int = N_B
         if n < 2:
             return mean, mean.copy(), mean.copy()
         idx = rng.integers(0, n, size=(n_boot, n))
+        # how often each resample drew each rat: a resample's mean over the rats it drew (NaN
+        # left out) is then a weighted sum, one matrix product for every point at once
+        counts = np.bincount((idx + n * np.arange(n_boot)[:, None]).ravel(),
+                             minlength=n_boot * n).reshape(n_boot, n).astype(float).T
+        finite = np.isfinite(v)
         lo, hi = np.empty(n_pts), np.empty(n_pts)
         q = [50 * (1 - level), 50 * (1 + level)]
-        for a in range(0, n_pts, 256):
-            chunk = v[a:a + 256][:, idx]               # (pts, n_boot, n)
-            means = np.nanmean(chunk, axis=2)
+        for a in range(0, n_pts, 1024):
+            ok = finite[a:a + 1024]
+            means = (np.where(ok, v[a:a + 1024], 0.0) @ counts) / (ok @ counts)  # (pts, n_boot)
             # rows without NaN: np.percentile, vectorised, gives nanpercentile's values bit for
             # bit (nanpercentile loops over the rows in Python); rows with NaN keep it
             gaps = np.isnan(means).any(axis=1)
@@ -230,13 +235,24 @@ def bootstrap_band(values: np.ndarray, *, level: float = 0.95, n_boot: int = N_B
                 band[:, ~gaps] = np.percentile(means[~gaps], q, axis=1)
             if gaps.any():
                 band[:, gaps] = np.nanpercentile(means[gaps], q, axis=1)
-            lo[a:a + 256], hi[a:a + 256] = band
+            lo[a:a + 1024], hi[a:a + 1024] = band
     return mean, lo, hi
+
+
+def _first_seen(values) -> list:
+    """The distinct values in the order they first appear (``list(dict.fromkeys(values))``).
+
+    A column of the trial table is handled by :func:`pandas.unique` (hashing in C instead of
+    iterating 60 000 rows in Python).
+    """
+    if isinstance(values, (pd.Series, pd.Index, np.ndarray)):
+        return pd.unique(values).tolist()
+    return list(dict.fromkeys(values))
 
 
 def palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
     """One colour-blind-safe colour per name, in order."""
-    names = list(dict.fromkeys(names))
+    names = _first_seen(names)
     return dict(zip(names, sns.color_palette("colorblind", max(len(names), 3)), strict=False))
 
 
@@ -412,7 +428,7 @@ def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
     own = df[changed & ~df["episode"].isin(shared)]
     if own.empty:
         return
-    order = {g: i for i, g in enumerate(dict.fromkeys(trials[by]))}
+    order = {g: i for i, g in enumerate(_first_seen(trials[by]))}
     group_of = df.groupby("subject", sort=False)[by].first()
     rats = sorted(group_of.index, key=lambda r: (order[group_of[r]], r))
     row = {r: i for i, r in enumerate(rats)}
@@ -439,7 +455,7 @@ def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,
         df[measure] = (df.sort_values("episode").groupby("subject")[measure]
                        .transform(lambda v: v.rolling(window, min_periods=1).mean()))
     rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
-    for g in dict.fromkeys(df[by]):
+    for g in _first_seen(df[by]):
         wide = df[df[by] == g].pivot_table(index="episode", columns="subject", values=measure,
                                            aggfunc="mean", dropna=False).sort_index()
         mean, lo, hi = bootstrap_band(wide.to_numpy(), rng=rng)
@@ -621,12 +637,12 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                              else ""))
     rats = (df.assign(**{measure: df[measure].astype(float)})
             .groupby([by, "subject", trial_type], sort=False)[measure].mean().reset_index())
-    levels = list(dict.fromkeys(rats[trial_type]))
+    levels = _first_seen(rats[trial_type])
     known = [["pre", "post"], ["before", "after"], ["first", "middle", "last"]]
     if order is None:
         order = next(([k for k in o if k in levels] for o in known if set(levels) <= set(o)),
                      sorted(levels, key=str))
-    groups = list(dict.fromkeys(trials[by]))
+    groups = _first_seen(trials[by])
     with print_style():
         fig, ax = _new(ax, fig, SINGLE_WIDE)
         colours = sns.color_palette("Greys", len(order) + 1)[1:]
@@ -735,7 +751,7 @@ def maze_paths(ds: xr.Dataset, *, recorded: int = -1, by: str = "group", ax: Axe
     world = world_of(ds)
     episode = int(ds["recorded"].values[recorded])
     names = np.asarray([str(v) for v in ds[by].values])
-    groups = list(dict.fromkeys(names))
+    groups = _first_seen(names)
     colours = palette(groups)
     offsets = np.linspace(-0.15, 0.15, len(groups)) if len(groups) > 1 else [0.0]
     h, w = world.layout.free.shape

@@ -298,7 +298,7 @@ def select(trials: pd.DataFrame, where: Mapping[str, Any], *, needs: str = "") -
 
 def _in_groups(trials: pd.DataFrame, f: Finding) -> pd.DataFrame:
     df = select(trials, f.where, needs=f.needs) if f.where else trials
-    present = list(dict.fromkeys(trials[f.by]))
+    present = pd.unique(trials[f.by]).tolist()
     for g in f.groups:
         if g not in present:
             raise MissingData(f"no {f.by} named '{g}' in the dataset ({f.by}s: "

@@ -89,7 +89,7 @@ def _pretty(term: str) -> str:
 
 
 def _groups(trials: pd.DataFrame) -> list[str]:
-    return list(dict.fromkeys(trials["group"]))
+    return pd.unique(trials["group"]).tolist()
 
 
 def _treat(col: str, ref: str) -> str:

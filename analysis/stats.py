@@ -853,7 +853,7 @@ def compare_groups(rats: pd.DataFrame, value: str, *, by: str = "group",
     MissingData
         With one group only.
     """
-    groups = list(dict.fromkeys(rats[by]))
+    groups = pd.unique(rats[by]).tolist()
     if len(groups) < 2:
         raise MissingData(f"only one {by} ({groups[0] if groups else 'none'}), nothing to "
                           f"compare: {HINT_GROUPS}")
