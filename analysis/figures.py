@@ -269,9 +269,10 @@ def _new(ax, fig, figsize, ncols: int = 1):
     return fig, axes
 
 
-#: Characters every embedded font subset holds (printable ASCII), so that the font a PDF embeds
-#: does not depend on which figures the process drew before it.
-_BASE_CHARS = "".join(chr(c) for c in range(0x20, 0x7F))
+#: Characters every embedded font subset holds (printable ASCII, the minus sign of tick labels,
+#: the ligatures matplotlib's text shaping uses, symbols of the labels), so that the font a PDF
+#: embeds does not depend on which figures the process drew before it.
+_BASE_CHARS = "".join(chr(c) for c in range(0x20, 0x7F)) + "−–—±×≤≥Δθφμσ…°·ﬁﬂ"
 
 
 @dataclass(frozen=True)
@@ -292,8 +293,8 @@ def _font_subset(fontfile, glyphs):
 
     Matplotlib subsets the TrueType font anew for every PDF it writes (fontTools parses the
     font's layout tables each time: about 0.2 s per font and file, half the cost of a PDF).
-    Here the subset holds printable ASCII plus every glyph any figure of this process asked
-    for; a figure that needs a glyph outside it makes the subset again, with that glyph added.
+    Here the subset holds :data:`_BASE_CHARS` plus every glyph any figure of this process
+    asked for; a figure that needs a glyph outside it makes the subset again, with that glyph added.
     The PDF shows the same glyph outlines and widths; its font file has the glyphs of the
     other figures too (a few kB).
     """
@@ -601,8 +602,25 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
 # VTE by group and trial type
 # ----------------------------------------------------------------------------------------------
 
+def _bar_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Bootstrap percentile interval of the mean of one bar's rats (as seaborn's ``barplot``).
+
+    ``N_BOOT`` resamples from ``default_rng(BOOT_SEED)``, new for every bar; NaN with fewer
+    than two rats (no error bar).
+    """
+    n = len(values)
+    if n < 2:
+        return np.nan, np.nan
+    idx = np.random.default_rng(BOOT_SEED).integers(0, n, (N_BOOT, n), dtype=np.intp)
+    means = values[idx].mean(axis=1)
+    edge = 50 * (1 - level)
+    lo, hi = np.nanpercentile(means, (edge, 100 - edge))
+    return float(lo), float(hi)
+
+
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
-                 by: str = "group", order: Sequence[str] | None = None, ax: Axes | None = None,
+                 by: str = "group", order: Sequence[str] | None = None,
+                 rng: np.random.Generator | None = None, ax: Axes | None = None,
                  fig: Figure | None = None) -> tuple[Figure, Axes]:
     """VTE by group × trial type: bars of the mean over rats (95 % bootstrap CI), rats as points.
 
@@ -620,6 +638,9 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
         Groups on the x axis.
     order : sequence of str, optional
         Order of the trial types (default: ``pre, post`` / ``before, after`` / sorted).
+    rng : numpy.random.Generator, optional
+        For the horizontal jitter of the rats' points (default: ``default_rng(BOOT_SEED)``, so
+        the figure is the same on every run).
 
     Returns
     -------
@@ -643,16 +664,40 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
         order = next(([k for k in o if k in levels] for o in known if set(levels) <= set(o)),
                      sorted(levels, key=str))
     groups = _first_seen(trials[by])
+    rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
+    # the layout of seaborn's barplot + stripplot(dodge=True): bars 0.8 wide per group, split
+    # between the trial types; caps 0.15 of a bar; points jittered ± 0.12 / (trial types)
+    n_h = len(order)
+    width = 0.8 / n_h
+    cap = 0.15 / n_h / 2
+    jitter = 0.12 / n_h
+    by_cell = {key: part[measure].to_numpy(float)
+               for key, part in rats.groupby([by, trial_type], sort=False)}
     with print_style():
         fig, ax = _new(ax, fig, SINGLE_WIDE)
-        colours = sns.color_palette("Greys", len(order) + 1)[1:]
-        sns.barplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                    errorbar=("ci", 95), n_boot=N_BOOT, seed=BOOT_SEED, palette=colours,
-                    edgecolor="0.2", linewidth=0.6, err_kws={"linewidth": 0.9, "color": "0.1"},
-                    capsize=0.15, ax=ax)
-        sns.stripplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                      dodge=True, jitter=0.12, size=3, palette={k: "0.1" for k in order},
-                      alpha=0.75, legend=False, ax=ax)
+        colours = sns.color_palette("Greys", n_h + 1)[1:]
+        for h, level in enumerate(order):
+            x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
+            cells = [by_cell.get((g, level), np.empty(0)) for g in groups]
+            means = [float(np.mean(v)) if len(v) else np.nan for v in cells]
+            ax.bar(x, means, width=width, color=colours[h], edgecolor="0.2", linewidth=0.6,
+                   label=str(level))
+            for xi, v in zip(x, cells, strict=True):
+                lo, hi = _bar_ci(v)
+                if np.isfinite(lo):
+                    ax.plot([xi - cap, xi + cap, np.nan, xi, xi, np.nan, xi - cap, xi + cap],
+                            [lo, lo, np.nan, lo, hi, np.nan, hi, hi], color="0.1",
+                            linewidth=0.9)
+        for h, level in enumerate(order):
+            x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
+            for xi, v in zip(x, [by_cell.get((g, level), np.empty(0)) for g in groups],
+                             strict=True):
+                if len(v):
+                    dx = rng.uniform(-jitter, jitter, len(v)) if len(v) > 1 else 0.0
+                    ax.scatter(xi + dx, v, s=9, color="0.1", alpha=0.75, linewidths=0,
+                               zorder=1.5)
+        ax.set_xticks(range(len(groups)), [str(g) for g in groups])
+        ax.set_xlim(-0.5, len(groups) - 0.5)
         ax.set_xlabel("")
         ax.set_ylabel(_label(measure))
         _legend(ax, title=trial_type.replace("_", " "))
