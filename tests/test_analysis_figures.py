@@ -118,13 +118,13 @@ def test_pdf_font_subset_is_made_once_and_keeps_every_glyph(tmp_path):
             return len(new_order)
 
     F._SUBSETS.clear()
-    n_ascii = same("path length")
-    assert same("VTE 0.25") == n_ascii                  # inside printable ASCII: no new subset
-    assert same("×Δφ–") > n_ascii                        # outside: made again, glyphs added
-    assert same("path length ×") == same("×Δφ–")         # and kept
+    n_base = same("path length")
+    assert same("VTE 0.25 × Δφ −1") == n_base           # inside the base set: no new subset
+    assert same("ΩΣ∞") > n_base                          # outside: made again, glyphs added
+    assert same("path length Ω") == same("ΩΣ∞")          # and kept
     # save_figure patches matplotlib only while it writes, and the PDF embeds TrueType
     fig = Figure(figsize=(2, 1))
-    fig.text(0.1, 0.5, "sham × lesion: Δφ")
+    fig.text(0.1, 0.5, "sham × lesion: Δφ ∞")
     (pdf,) = F.save_figure(fig, tmp_path, "font", formats=("pdf",))
     assert pdf_ps.get_glyphs_subset is F._ORIGINAL_SUBSET
     data = pdf.read_bytes()

@@ -54,10 +54,6 @@ def test_full_report_on_a_complete_dataset(tmp_path):
         assert stats_table[col].notna().all(), col
 
 
-#: Figures with seaborn's strip-plot jitter, drawn from numpy's global random state.
-JITTERED = ("vte_by_group", "vte_around_switch", "behavioural_vte")
-
-
 @pytest.mark.slow
 def test_steps_on_worker_processes_write_the_same_report(tmp_path):
     path = tmp_path / "sr.nc"
@@ -73,7 +69,7 @@ def test_steps_on_worker_processes_write_the_same_report(tmp_path):
     for f in files:
         if f.suffix == ".csv":
             assert (a / f).read_bytes() == (b / f).read_bytes(), f
-        if f.suffix == ".png" and f.stem not in JITTERED:
+        if f.suffix == ".png":     # every figure, the rats' jittered points too (seeded)
             assert (a / f).read_bytes() == (b / f).read_bytes(), f
     strip = re.compile(r"in \d+\.\d s")
     assert (strip.sub("", (a / "report.md").read_text())
