@@ -354,16 +354,34 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
     """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths.
 
-    PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
+    The first format is laid out (constrained layout, tight bounding box) as ``savefig`` does;
+    the others reuse that layout and box instead of laying the figure out again (a second
+    draw each). PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
     (:func:`_font_subset`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     with print_style(), _subset_fonts_once():
+        box = None
         for f in formats:
             p = out / f"{name}.{f}"
-            fig.savefig(p, dpi=dpi, format=f)
+            if box is None:
+                fig.savefig(p, dpi=dpi, format=f)
+                if len(formats) > 1 and mpl.rcParams["savefig.bbox"] == "tight":
+                    shown = fig.get_dpi()
+                    fig.set_dpi(dpi)       # text extents as in the file just written
+                    try:
+                        box = fig.get_tightbbox().padded(mpl.rcParams["savefig.pad_inches"])
+                    finally:
+                        fig.set_dpi(shown)
+            else:
+                engine = fig.get_layout_engine()
+                fig.set_layout_engine("none")
+                try:
+                    fig.savefig(p, dpi=dpi, format=f, bbox_inches=box)
+                finally:
+                    fig.set_layout_engine(engine)
             paths.append(p)
     return paths
 
