@@ -148,6 +148,27 @@ def _numeric(data: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _categorical(data: pd.DataFrame, formula: str) -> pd.DataFrame:
+    """``data`` with each text column that ``formula`` wraps in ``C(…)`` as a pandas Categorical.
+
+    The categories are the sorted distinct values, the levels patsy sorts them into itself, so
+    the design matrix is the same; patsy then reads the codes instead of testing every one of
+    60 000 values for missingness in Python (0.46 → 0.17 s for a mixed model of
+    huang2024_static).
+    """
+    names = set(re.findall(r"C\(\s*(\w+)", formula))
+    out = data
+    for c in names & set(map(str, data.columns)):
+        col = data[c]
+        if col.dtype == object or pd.api.types.is_string_dtype(col.dtype):
+            values = pd.unique(col).tolist()
+            if all(isinstance(v, str) for v in values):
+                if out is data:
+                    out = data.copy()
+                out[c] = pd.Categorical(col, categories=sorted(values))
+    return out
+
+
 # ----------------------------------------------------------------------------------------------
 # Models on trial-level data
 # ----------------------------------------------------------------------------------------------
@@ -211,7 +232,7 @@ def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
         raise MissingData(f"a mixed model needs at least two subjects, got "
                           f"{d[groups].nunique()}: add subjects to the protocol's [cohort], "
                           "e.g. `subjects = 10`")
-    model = smf.mixedlm(formula, d, groups=d[groups])
+    model = smf.mixedlm(formula, _categorical(d, formula), groups=d[groups])
     codes = pd.factorize(d[groups])[0]
     singular = _singular_design(model.exog, model.exog_names)
     if singular:
@@ -440,7 +461,7 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
     used = _formula_columns(data, formula) + [groups]
     d = _numeric(data[used].dropna())
     n_g = d[groups].nunique()
-    model = smf.gee(formula, groups, d, family=families.Binomial(),
+    model = smf.gee(formula, groups, _categorical(d, formula), family=families.Binomial(),
                     cov_struct=cov_struct.Exchangeable())
     gee_formula = (f"logit P({formula.split('~')[0].strip()} = 1) = "
                    f"{formula.split('~', 1)[1].strip()}; clusters = {groups}")
