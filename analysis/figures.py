@@ -455,14 +455,12 @@ def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
     ax.set_ylim(lo - RUG / (1 - RUG) * (hi - lo), hi)
     h = (RUG - 0.01) / max(len(rats), 1)
     colours = colours or {}
-    first = True
-    for subject, part in own.groupby("subject", sort=False):
-        k = row[subject]
-        c = colours.get(part[by].iloc[0], "0.3")
-        ax.vlines(part["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
-                  color=c, lw=0.6, transform=ax.get_xaxis_transform(), zorder=1.5,
-                  gid="switch-rug", label="goal switch (one row per rat)" if first else None)
-        first = False
+    # every rat's ticks in one collection (one vlines call per rat cost 6 ms each)
+    k = own["subject"].map(row).to_numpy(float)
+    ax.vlines(own["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
+              colors=[colours.get(g, "0.3") for g in own[by]], lw=0.6,
+              transform=ax.get_xaxis_transform(), zorder=1.5, gid="switch-rug",
+              label="goal switch (one row per rat)")
 
 
 def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,

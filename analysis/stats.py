@@ -68,7 +68,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from statsmodels.genmod import cov_struct, families
 from statsmodels.stats.anova import AnovaRM
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
@@ -593,6 +592,27 @@ def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
     return tidy(rows)
 
 
+def _holm(pvals: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(reject, p adjusted)`` of Holm's method: statsmodels' ``multipletests(method="holm")``.
+
+    The same operations in the same order (so the same numbers bit for bit), without the
+    ``gc.collect()`` statsmodels runs after each call: a full garbage collection of a
+    process holding matplotlib figures, 0.05-0.2 s for a correction of three p values.
+    """
+    sortind = np.argsort(pvals)
+    pvals = np.take(pvals, sortind)
+    ntests = len(pvals)
+    notreject = pvals > alpha / np.arange(ntests, 0, -1)
+    nr_index = np.nonzero(notreject)[0]
+    notreject[(len(pvals) if nr_index.size == 0 else np.min(nr_index)):] = True
+    reject = ~notreject
+    corrected = np.maximum.accumulate(pvals * np.arange(ntests, 0, -1))
+    corrected[corrected > 1] = 1
+    out_p, out_r = np.empty_like(corrected), np.empty_like(reject)
+    out_p[sortind], out_r[sortind] = corrected, reject
+    return out_r, out_p
+
+
 def holm(table: pd.DataFrame, *, p: str = "p", alpha: float = 0.05) -> pd.DataFrame:
     """Holm's step-down correction across the rows of a table (one family).
 
@@ -603,7 +623,7 @@ def holm(table: pd.DataFrame, *, p: str = "p", alpha: float = 0.05) -> pd.DataFr
     adj = np.full(len(out), np.nan)
     rej = np.zeros(len(out), dtype=bool)
     if ok.any():
-        r, a, _, _ = multipletests(out.loc[ok, p].astype(float), alpha=alpha, method="holm")
+        r, a = _holm(out.loc[ok, p].astype(float).to_numpy(), alpha)
         adj[ok], rej[ok] = a, r
     out["p_holm"] = adj
     out["reject_holm"] = rej

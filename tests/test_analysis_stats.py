@@ -164,3 +164,17 @@ def test_shortest_path_and_episodes_to_criterion():
     assert not c["censored"]
     never = stats.episodes_to_criterion(trials.assign(path_length=30.0), window=3, world=w)
     assert never["censored"].all() and never["episodes_to_criterion"].iloc[0] == len(lengths)
+
+
+def test_holm_matches_statsmodels_bit_for_bit():
+    from hcvstr.analysis.stats import _holm
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 7, 20):
+        for _ in range(50):
+            p = rng.random(n) ** rng.integers(1, 6)
+            p[rng.integers(0, n)] = p[0]                     # ties
+            reject, adjusted, _, _ = multipletests(p, alpha=0.05, method="holm")
+            mine = _holm(p, 0.05)
+            assert np.array_equal(mine[0], reject) and mine[1].tobytes() == adjusted.tobytes()
