@@ -999,19 +999,27 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
                 except ConfigError:  # a goal that is not a place of this world
                     ref = np.nan
             best[(start, goal)] = ref if np.isfinite(ref) else float(v.min())
-    for (s, b), blk in trials.sort_values("episode").groupby(["subject", "block"]):
-        v = blk[measure].astype(float).to_numpy()
+    # each subject × block's rows in episode order, as groupby would give them, read from
+    # arrays (a groupby loop over 500 blocks built a DataFrame of every column per block)
+    d = trials.sort_values("episode")
+    values = d[measure].astype(float).to_numpy()
+    group = d["group"].to_numpy()
+    algorithm = d["algorithm"].to_numpy() if "algorithm" in d else group
+    goal = d["goal"].to_numpy()
+    start = d["start"].to_numpy() if "start" in d else None
+    for (s, b), idx in sorted(d.groupby(["subject", "block"]).indices.items()):
+        v = values[idx]
+        first = idx[0]
         if threshold is not None:
             thr = threshold
         elif higher_is_better:
             thr = 0.8
         else:
-            thr = (1 + tolerance) * best.get((blk["start"].iloc[0], blk["goal"].iloc[0]), np.nan)
+            thr = (1 + tolerance) * best.get((start[first], goal[first]), np.nan)
         means = pd.Series(v).rolling(window).mean().shift(-(window - 1)).to_numpy()
         hit = np.nonzero(means >= thr if higher_is_better else means <= thr)[0]
-        rows.append(dict(subject=s, group=blk["group"].iloc[0],
-                         algorithm=blk.get("algorithm", blk["group"]).iloc[0], block=b,
-                         goal=blk["goal"].iloc[0], threshold=thr,
+        rows.append(dict(subject=s, group=group[first], algorithm=algorithm[first], block=b,
+                         goal=goal[first], threshold=thr,
                          episodes_to_criterion=float(hit[0]) if hit.size else float(len(v)),
                          censored=not hit.size))
     return pd.DataFrame(rows)
