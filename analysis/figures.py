@@ -350,6 +350,24 @@ def _subset_fonts_once() -> Iterator[None]:
         pdf_ps.get_glyphs_subset = _ORIGINAL_SUBSET
 
 
+def warm_up() -> None:
+    """Render a small figure to PNG and PDF in memory: fonts loaded, font subsets made.
+
+    Called before forking report workers (:func:`hcvstr.analysis.report.write_report`), so
+    that they inherit what every process pays for on its first figure (about 0.5 s) instead
+    of each paying it again.
+    """
+    with print_style():
+        fig = Figure(figsize=(2, 1))
+        ax = fig.subplots()
+        ax.plot([0, 1], [0, 1])
+        ax.set_title(_BASE_CHARS)
+        ax.text(0, 0, _BASE_CHARS, weight="bold")
+        with _subset_fonts_once():
+            for f in ("png", "pdf"):
+                fig.savefig(io.BytesIO(), format=f)
+
+
 def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
     """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths.

@@ -527,12 +527,12 @@ def _run_shared(i: int) -> _StepResult:
 
 #: The steps in the order the workers take them: the longest first, so that two processes
 #: finish together (the logistic GEE's bias-reduced sandwich solves one n × n system per rat;
-#: the sweep and learning figures bootstrap every episode).
+#: the mixed model's REML fit; the trial table's CSV of 60 000 rows in huang2024; the
+#: scorecard's models; the sweep and learning figures bootstrap every episode).
 _LONGEST_FIRST = ("statistics: accuracy logistic GEE", "statistics: VTE mixed model",
-                  "figure: sweep depth and certainty", "figure: learning curves",
-                  "figure: behavioural VTE (zIdPhi)", "figure: theta sweep",
-                  "figure: accuracy", "findings scorecard", "statistics: VTE around switches",
-                  "table: trials")
+                  "table: trials", "findings scorecard", "figure: sweep depth and certainty",
+                  "figure: learning curves", "figure: behavioural VTE (zIdPhi)",
+                  "figure: theta sweep", "figure: accuracy", "statistics: VTE around switches")
 
 
 def _order() -> list[int]:
@@ -561,6 +561,7 @@ def _results(ds: xr.Dataset, t: pd.DataFrame, out: Path, jobs: int) -> Iterator[
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     _SHARED = (ds, t, out)
+    figures.warm_up()             # once here, not once per worker
     try:
         with ProcessPoolExecutor(max_workers=min(jobs, len(_STEPS)), mp_context=ctx) as pool:
             futures = [pool.submit(_run_shared, i) for i in _order()]
