@@ -24,8 +24,10 @@ from __future__ import annotations
 
 # basic
 import contextlib
+import io
 import warnings
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 # framework
@@ -215,11 +217,16 @@ def bootstrap_band(values: np.ndarray, *, level: float = 0.95, n_boot: int = N_B
         if n < 2:
             return mean, mean.copy(), mean.copy()
         idx = rng.integers(0, n, size=(n_boot, n))
+        # how often each resample drew each rat: a resample's mean over the rats it drew (NaN
+        # left out) is then a weighted sum, one matrix product for every point at once
+        counts = np.bincount((idx + n * np.arange(n_boot)[:, None]).ravel(),
+                             minlength=n_boot * n).reshape(n_boot, n).astype(float).T
+        finite = np.isfinite(v)
         lo, hi = np.empty(n_pts), np.empty(n_pts)
         q = [50 * (1 - level), 50 * (1 + level)]
-        for a in range(0, n_pts, 256):
-            chunk = v[a:a + 256][:, idx]               # (pts, n_boot, n)
-            means = np.nanmean(chunk, axis=2)
+        for a in range(0, n_pts, 1024):
+            ok = finite[a:a + 1024]
+            means = (np.where(ok, v[a:a + 1024], 0.0) @ counts) / (ok @ counts)  # (pts, n_boot)
             # rows without NaN: np.percentile, vectorised, gives nanpercentile's values bit for
             # bit (nanpercentile loops over the rows in Python); rows with NaN keep it
             gaps = np.isnan(means).any(axis=1)
@@ -228,13 +235,24 @@ def bootstrap_band(values: np.ndarray, *, level: float = 0.95, n_boot: int = N_B
                 band[:, ~gaps] = np.percentile(means[~gaps], q, axis=1)
             if gaps.any():
                 band[:, gaps] = np.nanpercentile(means[gaps], q, axis=1)
-            lo[a:a + 256], hi[a:a + 256] = band
+            lo[a:a + 1024], hi[a:a + 1024] = band
     return mean, lo, hi
+
+
+def _first_seen(values) -> list:
+    """The distinct values in the order they first appear (``list(dict.fromkeys(values))``).
+
+    A column of the trial table is handled by :func:`pandas.unique` (hashing in C instead of
+    iterating 60 000 rows in Python).
+    """
+    if isinstance(values, (pd.Series, pd.Index, np.ndarray)):
+        return pd.unique(values).tolist()
+    return list(dict.fromkeys(values))
 
 
 def palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
     """One colour-blind-safe colour per name, in order."""
-    names = list(dict.fromkeys(names))
+    names = _first_seen(names)
     return dict(zip(names, sns.color_palette("colorblind", max(len(names), 3)), strict=False))
 
 
@@ -251,16 +269,137 @@ def _new(ax, fig, figsize, ncols: int = 1):
     return fig, axes
 
 
+#: Characters every embedded font subset holds (printable ASCII, the minus sign of tick labels,
+#: the ligatures matplotlib's text shaping uses, symbols of the labels), so that the font a PDF
+#: embeds does not depend on which figures the process drew before it.
+_BASE_CHARS = "".join(chr(c) for c in range(0x20, 0x7F)) + "−–—±×≤≥Δθφμσ…°·ﬁﬂ"
+
+
+@dataclass(frozen=True)
+class _FontSubset:
+    """One font's subset as embedded in PDF / PS files: the glyphs, the font file, the map."""
+
+    glyphs: frozenset
+    data: bytes
+    glyph_index_map: dict
+
+
+#: ``(font path, face index)`` → the subset of that font this process embeds in every PDF.
+_SUBSETS: dict[tuple[str, int], _FontSubset] = {}
+
+
+def _font_subset(fontfile, glyphs):
+    """``_backend_pdf_ps.get_glyphs_subset`` that subsets each font once per process.
+
+    Matplotlib subsets the TrueType font anew for every PDF it writes (fontTools parses the
+    font's layout tables each time: about 0.2 s per font and file, half the cost of a PDF).
+    Here the subset holds :data:`_BASE_CHARS` plus every glyph any figure of this process
+    asked for; a figure that needs a glyph outside it makes the subset again, with that glyph added.
+    The PDF shows the same glyph outlines and widths; its font file has the glyphs of the
+    other figures too (a few kB).
+    """
+    from fontTools.ttLib import TTFont
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    from matplotlib.ft2font import FT2Font
+
+    key = (str(fontfile), int(getattr(fontfile, "face_index", 0)))
+    glyphs = {int(g) for g in glyphs}
+    have = _SUBSETS.get(key)
+    if have is None or not glyphs <= have.glyphs:
+        base = set() if have is not None else {
+            g for c, g in FT2Font(key[0], face_index=key[1]).get_charmap().items()
+            if chr(c) in _BASE_CHARS}
+        want = glyphs | base | (have.glyphs if have is not None else set())
+        with _ORIGINAL_SUBSET(fontfile, want) as made:
+            data = pdf_ps.font_as_file(made.font).getvalue()
+            have = _FontSubset(frozenset(want), data, dict(made.glyph_index_map))
+        _SUBSETS[key] = have
+    return pdf_ps.SubsetResults(TTFont(io.BytesIO(have.data)), have.glyph_index_map)._as_cm()
+
+
+def _original_subset():
+    """Matplotlib's own ``get_glyphs_subset``, or None where its private API differs."""
+    try:
+        from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    except ImportError:  # pragma: no cover
+        return None
+    import inspect
+
+    fn = getattr(pdf_ps, "get_glyphs_subset", None)
+    # matplotlib >= 3.11: get_glyphs_subset(fontfile: FontPath, glyphs: set of glyph indices)
+    ok = (fn is not None and hasattr(pdf_ps, "SubsetResults") and hasattr(pdf_ps, "font_as_file")
+          and list(inspect.signature(fn).parameters) == ["fontfile", "glyphs"])
+    return fn if ok else None
+
+
+_ORIGINAL_SUBSET = _original_subset()
+
+
+@contextlib.contextmanager
+def _subset_fonts_once() -> Iterator[None]:
+    """Within this context matplotlib's PDF / PS backends subset each font once (restored)."""
+    if _ORIGINAL_SUBSET is None:
+        yield
+        return
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    pdf_ps.get_glyphs_subset = _font_subset
+    try:
+        yield
+    finally:
+        pdf_ps.get_glyphs_subset = _ORIGINAL_SUBSET
+
+
+def warm_up() -> None:
+    """Render a small figure to PNG and PDF in memory: fonts loaded, font subsets made.
+
+    Called before forking report workers (:func:`hcvstr.analysis.report.write_report`), so
+    that they inherit what every process pays for on its first figure (about 0.5 s) instead
+    of each paying it again.
+    """
+    with print_style():
+        fig = Figure(figsize=(2, 1))
+        ax = fig.subplots()
+        ax.plot([0, 1], [0, 1])
+        ax.set_title(_BASE_CHARS)
+        ax.text(0, 0, _BASE_CHARS, weight="bold")
+        with _subset_fonts_once():
+            for f in ("png", "pdf"):
+                fig.savefig(io.BytesIO(), format=f)
+
+
 def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
                 formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
-    """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths."""
+    """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths.
+
+    The first format is laid out (constrained layout, tight bounding box) as ``savefig`` does;
+    the others reuse that layout and box instead of laying the figure out again (a second
+    draw each). PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
+    (:func:`_font_subset`).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    with print_style():
+    with print_style(), _subset_fonts_once():
+        box = None
         for f in formats:
             p = out / f"{name}.{f}"
-            fig.savefig(p, dpi=dpi, format=f)
+            if box is None:
+                fig.savefig(p, dpi=dpi, format=f)
+                if len(formats) > 1 and mpl.rcParams["savefig.bbox"] == "tight":
+                    shown = fig.get_dpi()
+                    fig.set_dpi(dpi)       # text extents as in the file just written
+                    try:
+                        box = fig.get_tightbbox().padded(mpl.rcParams["savefig.pad_inches"])
+                    finally:
+                        fig.set_dpi(shown)
+            else:
+                engine = fig.get_layout_engine()
+                fig.set_layout_engine("none")
+                try:
+                    fig.savefig(p, dpi=dpi, format=f, bbox_inches=box)
+                finally:
+                    fig.set_layout_engine(engine)
             paths.append(p)
     return paths
 
@@ -326,7 +465,7 @@ def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
     own = df[changed & ~df["episode"].isin(shared)]
     if own.empty:
         return
-    order = {g: i for i, g in enumerate(dict.fromkeys(trials[by]))}
+    order = {g: i for i, g in enumerate(_first_seen(trials[by]))}
     group_of = df.groupby("subject", sort=False)[by].first()
     rats = sorted(group_of.index, key=lambda r: (order[group_of[r]], r))
     row = {r: i for i, r in enumerate(rats)}
@@ -334,14 +473,12 @@ def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
     ax.set_ylim(lo - RUG / (1 - RUG) * (hi - lo), hi)
     h = (RUG - 0.01) / max(len(rats), 1)
     colours = colours or {}
-    first = True
-    for subject, part in own.groupby("subject", sort=False):
-        k = row[subject]
-        c = colours.get(part[by].iloc[0], "0.3")
-        ax.vlines(part["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
-                  color=c, lw=0.6, transform=ax.get_xaxis_transform(), zorder=1.5,
-                  gid="switch-rug", label="goal switch (one row per rat)" if first else None)
-        first = False
+    # every rat's ticks in one collection (one vlines call per rat cost 6 ms each)
+    k = own["subject"].map(row).to_numpy(float)
+    ax.vlines(own["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
+              colors=[colours.get(g, "0.3") for g in own[by]], lw=0.6,
+              transform=ax.get_xaxis_transform(), zorder=1.5, gid="switch-rug",
+              label="goal switch (one row per rat)")
 
 
 def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,
@@ -353,7 +490,7 @@ def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,
         df[measure] = (df.sort_values("episode").groupby("subject")[measure]
                        .transform(lambda v: v.rolling(window, min_periods=1).mean()))
     rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
-    for g in dict.fromkeys(df[by]):
+    for g in _first_seen(df[by]):
         wide = df[df[by] == g].pivot_table(index="episode", columns="subject", values=measure,
                                            aggfunc="mean", dropna=False).sort_index()
         mean, lo, hi = bootstrap_band(wide.to_numpy(), rng=rng)
@@ -499,8 +636,25 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
 # VTE by group and trial type
 # ----------------------------------------------------------------------------------------------
 
+def _bar_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Bootstrap percentile interval of the mean of one bar's rats (as seaborn's ``barplot``).
+
+    ``N_BOOT`` resamples from ``default_rng(BOOT_SEED)``, new for every bar; NaN with fewer
+    than two rats (no error bar).
+    """
+    n = len(values)
+    if n < 2:
+        return np.nan, np.nan
+    idx = np.random.default_rng(BOOT_SEED).integers(0, n, (N_BOOT, n), dtype=np.intp)
+    means = values[idx].mean(axis=1)
+    edge = 50 * (1 - level)
+    lo, hi = np.nanpercentile(means, (edge, 100 - edge))
+    return float(lo), float(hi)
+
+
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
-                 by: str = "group", order: Sequence[str] | None = None, ax: Axes | None = None,
+                 by: str = "group", order: Sequence[str] | None = None,
+                 rng: np.random.Generator | None = None, ax: Axes | None = None,
                  fig: Figure | None = None) -> tuple[Figure, Axes]:
     """VTE by group × trial type: bars of the mean over rats (95 % bootstrap CI), rats as points.
 
@@ -518,6 +672,9 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
         Groups on the x axis.
     order : sequence of str, optional
         Order of the trial types (default: ``pre, post`` / ``before, after`` / sorted).
+    rng : numpy.random.Generator, optional
+        For the horizontal jitter of the rats' points (default: ``default_rng(BOOT_SEED)``, so
+        the figure is the same on every run).
 
     Returns
     -------
@@ -535,22 +692,46 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                              else ""))
     rats = (df.assign(**{measure: df[measure].astype(float)})
             .groupby([by, "subject", trial_type], sort=False)[measure].mean().reset_index())
-    levels = list(dict.fromkeys(rats[trial_type]))
+    levels = _first_seen(rats[trial_type])
     known = [["pre", "post"], ["before", "after"], ["first", "middle", "last"]]
     if order is None:
         order = next(([k for k in o if k in levels] for o in known if set(levels) <= set(o)),
                      sorted(levels, key=str))
-    groups = list(dict.fromkeys(trials[by]))
+    groups = _first_seen(trials[by])
+    rng = np.random.default_rng(BOOT_SEED) if rng is None else rng
+    # the layout of seaborn's barplot + stripplot(dodge=True): bars 0.8 wide per group, split
+    # between the trial types; caps 0.15 of a bar; points jittered ± 0.12 / (trial types)
+    n_h = len(order)
+    width = 0.8 / n_h
+    cap = 0.15 / n_h / 2
+    jitter = 0.12 / n_h
+    by_cell = {key: part[measure].to_numpy(float)
+               for key, part in rats.groupby([by, trial_type], sort=False)}
     with print_style():
         fig, ax = _new(ax, fig, SINGLE_WIDE)
-        colours = sns.color_palette("Greys", len(order) + 1)[1:]
-        sns.barplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                    errorbar=("ci", 95), n_boot=N_BOOT, seed=BOOT_SEED, palette=colours,
-                    edgecolor="0.2", linewidth=0.6, err_kws={"linewidth": 0.9, "color": "0.1"},
-                    capsize=0.15, ax=ax)
-        sns.stripplot(data=rats, x=by, y=measure, hue=trial_type, order=groups, hue_order=order,
-                      dodge=True, jitter=0.12, size=3, palette={k: "0.1" for k in order},
-                      alpha=0.75, legend=False, ax=ax)
+        colours = sns.color_palette("Greys", n_h + 1)[1:]
+        for h, level in enumerate(order):
+            x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
+            cells = [by_cell.get((g, level), np.empty(0)) for g in groups]
+            means = [float(np.mean(v)) if len(v) else np.nan for v in cells]
+            ax.bar(x, means, width=width, color=colours[h], edgecolor="0.2", linewidth=0.6,
+                   label=str(level))
+            for xi, v in zip(x, cells, strict=True):
+                lo, hi = _bar_ci(v)
+                if np.isfinite(lo):
+                    ax.plot([xi - cap, xi + cap, np.nan, xi, xi, np.nan, xi - cap, xi + cap],
+                            [lo, lo, np.nan, lo, hi, np.nan, hi, hi], color="0.1",
+                            linewidth=0.9)
+        for h, level in enumerate(order):
+            x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
+            for xi, v in zip(x, [by_cell.get((g, level), np.empty(0)) for g in groups],
+                             strict=True):
+                if len(v):
+                    dx = rng.uniform(-jitter, jitter, len(v)) if len(v) > 1 else 0.0
+                    ax.scatter(xi + dx, v, s=9, color="0.1", alpha=0.75, linewidths=0,
+                               zorder=1.5)
+        ax.set_xticks(range(len(groups)), [str(g) for g in groups])
+        ax.set_xlim(-0.5, len(groups) - 0.5)
         ax.set_xlabel("")
         ax.set_ylabel(_label(measure))
         _legend(ax, title=trial_type.replace("_", " "))
@@ -649,7 +830,7 @@ def maze_paths(ds: xr.Dataset, *, recorded: int = -1, by: str = "group", ax: Axe
     world = world_of(ds)
     episode = int(ds["recorded"].values[recorded])
     names = np.asarray([str(v) for v in ds[by].values])
-    groups = list(dict.fromkeys(names))
+    groups = _first_seen(names)
     colours = palette(groups)
     offsets = np.linspace(-0.15, 0.15, len(groups)) if len(groups) > 1 else [0.0]
     h, w = world.layout.free.shape

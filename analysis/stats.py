@@ -68,7 +68,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from statsmodels.genmod import cov_struct, families
 from statsmodels.stats.anova import AnovaRM
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
@@ -148,6 +147,27 @@ def _numeric(data: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _categorical(data: pd.DataFrame, formula: str) -> pd.DataFrame:
+    """``data`` with each text column that ``formula`` wraps in ``C(…)`` as a pandas Categorical.
+
+    The categories are the sorted distinct values, the levels patsy sorts them into itself, so
+    the design matrix is the same; patsy then reads the codes instead of testing every one of
+    60 000 values for missingness in Python (0.46 → 0.17 s for a mixed model of
+    huang2024_static).
+    """
+    names = set(re.findall(r"C\(\s*(\w+)", formula))
+    out = data
+    for c in names & set(map(str, data.columns)):
+        col = data[c]
+        if col.dtype == object or pd.api.types.is_string_dtype(col.dtype):
+            values = pd.unique(col).tolist()
+            if all(isinstance(v, str) for v in values):
+                if out is data:
+                    out = data.copy()
+                out[c] = pd.Categorical(col, categories=sorted(values))
+    return out
+
+
 # ----------------------------------------------------------------------------------------------
 # Models on trial-level data
 # ----------------------------------------------------------------------------------------------
@@ -211,7 +231,7 @@ def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
         raise MissingData(f"a mixed model needs at least two subjects, got "
                           f"{d[groups].nunique()}: add subjects to the protocol's [cohort], "
                           "e.g. `subjects = 10`")
-    model = smf.mixedlm(formula, d, groups=d[groups])
+    model = smf.mixedlm(formula, _categorical(d, formula), groups=d[groups])
     codes = pd.factorize(d[groups])[0]
     singular = _singular_design(model.exog, model.exog_names)
     if singular:
@@ -440,7 +460,7 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
     used = _formula_columns(data, formula) + [groups]
     d = _numeric(data[used].dropna())
     n_g = d[groups].nunique()
-    model = smf.gee(formula, groups, d, family=families.Binomial(),
+    model = smf.gee(formula, groups, _categorical(d, formula), family=families.Binomial(),
                     cov_struct=cov_struct.Exchangeable())
     gee_formula = (f"logit P({formula.split('~')[0].strip()} = 1) = "
                    f"{formula.split('~', 1)[1].strip()}; clusters = {groups}")
@@ -572,6 +592,27 @@ def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
     return tidy(rows)
 
 
+def _holm(pvals: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(reject, p adjusted)`` of Holm's method: statsmodels' ``multipletests(method="holm")``.
+
+    The same operations in the same order (so the same numbers bit for bit), without the
+    ``gc.collect()`` statsmodels runs after each call: a full garbage collection of a
+    process holding matplotlib figures, 0.05-0.2 s for a correction of three p values.
+    """
+    sortind = np.argsort(pvals)
+    pvals = np.take(pvals, sortind)
+    ntests = len(pvals)
+    notreject = pvals > alpha / np.arange(ntests, 0, -1)
+    nr_index = np.nonzero(notreject)[0]
+    notreject[(len(pvals) if nr_index.size == 0 else np.min(nr_index)):] = True
+    reject = ~notreject
+    corrected = np.maximum.accumulate(pvals * np.arange(ntests, 0, -1))
+    corrected[corrected > 1] = 1
+    out_p, out_r = np.empty_like(corrected), np.empty_like(reject)
+    out_p[sortind], out_r[sortind] = corrected, reject
+    return out_r, out_p
+
+
 def holm(table: pd.DataFrame, *, p: str = "p", alpha: float = 0.05) -> pd.DataFrame:
     """Holm's step-down correction across the rows of a table (one family).
 
@@ -582,7 +623,7 @@ def holm(table: pd.DataFrame, *, p: str = "p", alpha: float = 0.05) -> pd.DataFr
     adj = np.full(len(out), np.nan)
     rej = np.zeros(len(out), dtype=bool)
     if ok.any():
-        r, a, _, _ = multipletests(out.loc[ok, p].astype(float), alpha=alpha, method="holm")
+        r, a = _holm(out.loc[ok, p].astype(float).to_numpy(), alpha)
         adj[ok], rej[ok] = a, r
     out["p_holm"] = adj
     out["reject_holm"] = rej
@@ -853,7 +894,7 @@ def compare_groups(rats: pd.DataFrame, value: str, *, by: str = "group",
     MissingData
         With one group only.
     """
-    groups = list(dict.fromkeys(rats[by]))
+    groups = pd.unique(rats[by]).tolist()
     if len(groups) < 2:
         raise MissingData(f"only one {by} ({groups[0] if groups else 'none'}), nothing to "
                           f"compare: {HINT_GROUPS}")
@@ -958,19 +999,27 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
                 except ConfigError:  # a goal that is not a place of this world
                     ref = np.nan
             best[(start, goal)] = ref if np.isfinite(ref) else float(v.min())
-    for (s, b), blk in trials.sort_values("episode").groupby(["subject", "block"]):
-        v = blk[measure].astype(float).to_numpy()
+    # each subject × block's rows in episode order, as groupby would give them, read from
+    # arrays (a groupby loop over 500 blocks built a DataFrame of every column per block)
+    d = trials.sort_values("episode")
+    values = d[measure].astype(float).to_numpy()
+    group = d["group"].to_numpy()
+    algorithm = d["algorithm"].to_numpy() if "algorithm" in d else group
+    goal = d["goal"].to_numpy()
+    start = d["start"].to_numpy() if "start" in d else None
+    for (s, b), idx in sorted(d.groupby(["subject", "block"]).indices.items()):
+        v = values[idx]
+        first = idx[0]
         if threshold is not None:
             thr = threshold
         elif higher_is_better:
             thr = 0.8
         else:
-            thr = (1 + tolerance) * best.get((blk["start"].iloc[0], blk["goal"].iloc[0]), np.nan)
+            thr = (1 + tolerance) * best.get((start[first], goal[first]), np.nan)
         means = pd.Series(v).rolling(window).mean().shift(-(window - 1)).to_numpy()
         hit = np.nonzero(means >= thr if higher_is_better else means <= thr)[0]
-        rows.append(dict(subject=s, group=blk["group"].iloc[0],
-                         algorithm=blk.get("algorithm", blk["group"]).iloc[0], block=b,
-                         goal=blk["goal"].iloc[0], threshold=thr,
+        rows.append(dict(subject=s, group=group[first], algorithm=algorithm[first], block=b,
+                         goal=goal[first], threshold=thr,
                          episodes_to_criterion=float(hit[0]) if hit.size else float(len(v)),
                          censored=not hit.size))
     return pd.DataFrame(rows)
