@@ -176,6 +176,8 @@ def complete_sarsa(Q, s, a, r, s2, a2, st):
 def greedy_ties(values, valid):
     """First index of the largest valid entry, how many valid entries tie for it, and its value.
 
+    ``values`` and ``valid`` have one entry per move (8: a literal loop bound, unrolled).
+
     Returns ``(index, n_ties, best)``; ``(-1, 0, -inf)`` if nothing is valid. Ties are broken by
     :func:`pick_tied` with a uniform draw made by the caller, so the helpers stay free of the
     generator (passing a Generator into helpers in the hot loop costs reference counting).
@@ -183,7 +185,7 @@ def greedy_ties(values, valid):
     best = -np.inf
     arg = -1
     n = 0
-    for i in range(values.shape[0]):
+    for i in range(8):
         if not valid[i]:
             continue
         v = values[i]
@@ -199,7 +201,7 @@ def greedy_ties(values, valid):
 @njit(cache=True, inline="always")
 def pick_tied(values, valid, best, j):
     """The j-th (0-based) valid index whose value equals ``best``."""
-    for i in range(values.shape[0]):
+    for i in range(8):
         if valid[i] and values[i] == best:
             if j == 0:
                 return i
@@ -254,11 +256,11 @@ def epsilon_greedy(values, valid, epsilon, rng):
     """With probability ε a uniformly random valid index, otherwise :func:`argmax_random`."""
     if epsilon > 0.0 and rng.random() < epsilon:
         n = 0
-        for i in range(valid.shape[0]):
+        for i in range(8):
             if valid[i]:
                 n += 1
         pick = int(rng.random() * n)
-        for i in range(valid.shape[0]):
+        for i in range(8):
             if valid[i]:
                 if pick == 0:
                     return i
@@ -280,11 +282,11 @@ def choose(values, valid, certain, epsilon, rng):
     """
     if not certain and epsilon > 0.0 and rng.random() < epsilon:
         n = 0
-        for i in range(valid.shape[0]):
+        for i in range(8):
             if valid[i]:
                 n += 1
         pick = int(rng.random() * n)
-        for i in range(valid.shape[0]):
+        for i in range(8):
             if valid[i]:
                 if pick == 0:
                     return i
@@ -292,7 +294,7 @@ def choose(values, valid, certain, epsilon, rng):
     best = -np.inf
     arg = -1
     n = 0
-    for i in range(values.shape[0]):
+    for i in range(8):
         if not valid[i]:
             continue
         v = values[i]
@@ -304,7 +306,7 @@ def choose(values, valid, certain, epsilon, rng):
             n += 1
     if n > 1:
         j = int(rng.random() * n)
-        for i in range(values.shape[0]):
+        for i in range(8):
             if valid[i] and values[i] == best:
                 if j == 0:
                     return i

@@ -46,7 +46,7 @@ def _top_two(values, valid):
     n = 0
     m1 = -np.inf
     m2 = -np.inf
-    for i in range(values.shape[0]):
+    for i in range(8):
         if not valid[i]:
             continue
         n += 1
@@ -65,9 +65,9 @@ def certainty(values, valid, beta, form):
 
     Parameters
     ----------
-    values : ndarray of float, shape (n,)
-        Branch sums Q_i.
-    valid : ndarray of bool, shape (n,)
+    values : ndarray of float, shape (8,)
+        Branch sums Q_i, one per move (a literal length: the compiler unrolls the loops).
+    valid : ndarray of bool, shape (8,)
         Which branches exist (choosable first actions).
     beta : float
         Inverse temperature β (the effective one, see :func:`effective_beta`).
@@ -84,7 +84,7 @@ def certainty(values, valid, beta, form):
     n = 0
     m1 = -np.inf
     m2 = -np.inf
-    for i in range(values.shape[0]):       # _top_two, written out (no second array binding)
+    for i in range(8):       # _top_two, written out (no second array binding)
         if not valid[i]:
             continue
         n += 1
@@ -109,7 +109,7 @@ def certainty(values, valid, beta, form):
             return 0.0                              # (1 − exp(0)) / z
         pv = np.nan
         pe = 0.0
-        for i in range(values.shape[0]):
+        for i in range(8):
             if valid[i]:
                 v = values[i]
                 if fast and v == m1:
@@ -125,7 +125,7 @@ def certainty(values, valid, beta, form):
     pv = np.nan
     px = 0.0
     pe = 0.0
-    for i in range(values.shape[0]):
+    for i in range(8):
         if valid[i]:
             v = values[i]
             if fast and v == m1:
