@@ -196,7 +196,8 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
                 tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep,
                      desc="episodes", unit="ep", position=1, **bars) as episodes:
             for subject, ds in run_subjects(protocol, todo, episodes.update):
-                store.write(subject, ds)
+                with _ctrl_c_after():
+                    store.write(subject, ds)
                 fresh[subject] = ds
                 subjects.update(1)
     # a subject of this run as it came (equal to its part read back: tests/test_cohort.py)
@@ -332,6 +333,28 @@ def _spawn_pool(jobs: int) -> ProcessPoolExecutor:
                                initializer=_ignore_sigint)
 
 
+@contextmanager
+def _ctrl_c_after() -> Iterator[None]:
+    """Hold a Ctrl-C until the block (a part's write) is done, then raise it.
+
+    A KeyboardInterrupt inside the netCDF library's write can leave the lock xarray holds around
+    it taken, and the next write of the process (``reproduce`` goes on to clean up and write)
+    then waits for it for ever; a part takes a tenth of a second to write.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    if not main or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    held: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held:
+        raise KeyboardInterrupt
+
+
 def _ignore_sigint() -> None:
     """In a worker: Ctrl-C is the parent's to handle (no traceback from each worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -381,16 +404,12 @@ def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
-    try:
-        for f in as_completed(futures):
-            ds, cpu = f.result()
-            if workers is not None:
-                workers.cpu_s += cpu
-            progress(protocol.n_episodes)
-            yield futures[f], ds
-    finally:
-        for f in futures:               # a failed run leaves a shared pool idle
-            f.cancel()
+    for f in as_completed(futures):     # (a failure ends the caller's pool too)
+        ds, cpu = f.result()
+        if workers is not None:
+            workers.cpu_s += cpu
+        progress(protocol.n_episodes)
+        yield futures[f], ds
 
 
 def _on_dask(client, protocol: Protocol, todo: list[int],

@@ -130,3 +130,41 @@ def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
     assert elapsed < 2.0, elapsed
     assert "Traceback" not in err and "interrupted" in err
     assert list(parts.glob("subject-*.nc")) and not out.exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_reproduce_and_its_shared_workers_within_2_s(tmp_path):
+    """``reproduce`` runs every protocol on one pool of workers and analyses in a forked lane."""
+    p = subprocess.Popen([sys.executable, "-m", "hcvstr", "reproduce", "huang2024", "--quick",
+                          "-o", str(tmp_path), "--jobs", "2"], cwd=ROOT,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while (not list(tmp_path.glob("huang2024/*.nc.parts/subject-*.nc"))
+               and time.monotonic() < deadline):
+            time.sleep(0.1)
+        assert list(tmp_path.glob("huang2024/*.nc.parts/subject-*.nc")), "no subject in time"
+        t0 = time.monotonic()
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.3)
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode in (130, -signal.SIGINT), err
+    assert elapsed < 2.0, elapsed
+    assert "Traceback" not in err and "interrupted" in err
+    deadline = time.monotonic() + 3.0          # the workers and the lane go too (zombies aside)
+    while time.monotonic() < deadline:
+        ps = subprocess.run(["ps", "-o", "stat=,cmd=", "-g", str(p.pid)], capture_output=True,
+                            text=True).stdout.splitlines()
+        alive = [line for line in ps if not line.lstrip().startswith("Z")]
+        if not alive:
+            break
+        time.sleep(0.1)
+    assert not alive, f"processes of the run still alive: {alive}"
