@@ -269,15 +269,8 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
     elif jobs == 1:
         yield _in_process
     else:
-        pool = _spawn_pool(jobs)
-        try:
-            yield partial(_on_pool, pool)
-        except BaseException:                      # Ctrl-C: stop the running subjects now
-            exit_at_next_interrupt()
-            _terminate(pool)
-            raise
-        finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+        with local_workers(jobs) as workers:       # Ctrl-C: stops the running subjects now
+            yield partial(_on_pool, workers.pool, workers=workers)
 
 
 @dataclass

@@ -99,6 +99,27 @@ def test_a_closed_pipe_is_quiet():
     assert r.stdout.count("\n") == 1 and r.stderr == "", r.stderr
 
 
+def _ctrl_c_once_a_part_exists(p, where, pattern=""):
+    """Press Ctrl-C (the process group) once a subject's part exists in ``where``; a second one
+    0.3 s later if it still runs (a second Ctrl-C never hangs). Returns (stderr, seconds)."""
+    try:
+        deadline = time.monotonic() + 240
+        while not list(where.glob(pattern + "subject-*.nc")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert list(where.glob(pattern + "subject-*.nc")), "no subject finished in time"
+        t0 = time.monotonic()
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.3)
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        return err, time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
@@ -108,22 +129,7 @@ def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
                           str(out), "--quiet", "--jobs", jobs], cwd=ROOT,
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 240
-        while not list(parts.glob("subject-*.nc")) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert list(parts.glob("subject-*.nc")), "no subject finished in time"
-        t0 = time.monotonic()
-        os.killpg(p.pid, signal.SIGINT)          # a terminal's Ctrl-C: the process group
-        time.sleep(0.3)
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGINT)      # a second Ctrl-C never hangs
-        _, err = p.communicate(timeout=30)
-        elapsed = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
+    err, elapsed = _ctrl_c_once_a_part_exists(p, parts)
     # 130; or killed by the second SIGINT in the last instants of the interpreter's exit, once
     # its handlers are gone (a shell reports that as 130 too)
     assert p.returncode in (130, -signal.SIGINT), err
@@ -139,23 +145,7 @@ def test_ctrl_c_stops_reproduce_and_its_shared_workers_within_2_s(tmp_path):
                           "-o", str(tmp_path), "--jobs", "2"], cwd=ROOT,
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 240
-        while (not list(tmp_path.glob("huang2024/*.nc.parts/subject-*.nc"))
-               and time.monotonic() < deadline):
-            time.sleep(0.1)
-        assert list(tmp_path.glob("huang2024/*.nc.parts/subject-*.nc")), "no subject in time"
-        t0 = time.monotonic()
-        os.killpg(p.pid, signal.SIGINT)
-        time.sleep(0.3)
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=30)
-        elapsed = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
+    err, elapsed = _ctrl_c_once_a_part_exists(p, tmp_path / "huang2024", "*.nc.parts/")
     assert p.returncode in (130, -signal.SIGINT), err
     assert elapsed < 2.0, elapsed
     assert "Traceback" not in err and "interrupted" in err
