@@ -11,8 +11,8 @@ In order, each a fresh process of this checkout (and of ``--compare``'s, interle
 1. **simulation**: :mod:`bench_agents` — env-steps per CPU-second of every preset (the three
    model-free presets also against the minimal reference implementation), the memory of a
    100 × 100 maze × 40 rats, and a cohort's speed-up on a 2-worker Dask ``LocalCluster``;
-2. **run**: ``hcvstr run bett2012_spatial_reversal --jobs 2`` (a shipped protocol, timed), whose
-   dataset the next step reads;
+2. **run**: ``hcvstr run bett2012_spatial_reversal --jobs 2`` (a shipped protocol, timed; then
+   ``--compare``'s), whose dataset the next step reads;
 3. **analyze**: ``hcvstr analyze`` of that dataset (:mod:`bench_analysis`), 3 repeats;
 4. **reproduce**: ``hcvstr reproduce huang2024 --jobs 2`` and ``hcvstr reproduce all --jobs 2``
    (:mod:`bench_analysis`), one repeat each.
@@ -65,13 +65,17 @@ def main(argv: list[str] | None = None) -> int:
         nc = Path(tmp) / "bett2012_spatial_reversal.nc"
         if "run" not in args.skip or "analyze" not in args.skip:
             _section("run: hcvstr run bett2012_spatial_reversal --jobs 2")
-            env = {**os.environ, "PYTHONPATH": str(ROOT)}
-            t0, c0 = time.perf_counter(), _children_cpu()
-            subprocess.run([sys.executable, "-m", "hcvstr", "run", "bett2012_spatial_reversal",
-                            "-o", str(nc), "--jobs", "2", "--quiet", "--force"], check=True,
-                           env=env, cwd=ROOT, stdout=subprocess.DEVNULL)
-            print(f"run this: wall {time.perf_counter() - t0:.2f} s, cpu "
-                  f"{_children_cpu() - c0:.2f} s", flush=True)
+            trees = {"this": ROOT} | ({"old": args.compare.resolve()} if args.compare else {})
+            for name, tree in trees.items():       # (interleaved with --compare's tree)
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                out = nc if name == "this" else Path(tmp) / f"{name}-run.nc"
+                t0, c0 = time.perf_counter(), _children_cpu()
+                subprocess.run([sys.executable, "-m", "hcvstr", "run",
+                                "bett2012_spatial_reversal", "-o", str(out), "--jobs", "2",
+                                "--quiet", "--force"], check=True, env=env, cwd=tree,
+                               stdout=subprocess.DEVNULL)
+                print(f"run {name} ({tree}): wall {time.perf_counter() - t0:.2f} s, cpu "
+                      f"{_children_cpu() - c0:.2f} s", flush=True)
         if "analyze" not in args.skip:
             _section("analyze: the Bett spatial-reversal dataset (target: under 5 s warm)")
             _python("bench_analysis.py", "analyze", str(nc), "--repeats", "3", *against)
