@@ -53,6 +53,7 @@ A result that is not degenerate is computed exactly as before these rules.
 from __future__ import annotations
 
 # basic
+import functools
 import math
 import re
 import warnings
@@ -67,9 +68,11 @@ from scipy.optimize import linprog
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from statsmodels.genmod import cov_struct, families
+from statsmodels.genmod.generalized_estimating_equations import GEE
 from statsmodels.stats.anova import AnovaRM
 from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
+from threadpoolctl import ThreadpoolController
 
 # hcvstr
 from hcvstr import ConfigError, GridWorld
@@ -192,6 +195,29 @@ def _between_within_df(exog: np.ndarray, groups: np.ndarray) -> np.ndarray:
     return np.where(within, df_w, df_b).astype(float)
 
 
+#: The BLAS libraries numpy and scipy loaded (found once, at import).
+_BLAS = ThreadpoolController()
+
+
+def _one_blas_thread(fit):
+    """Run a model fit with one BLAS thread, whatever the machine's core count.
+
+    OpenBLAS splits some reductions among its threads, so a fit's last digits depend on how many
+    there are (the logistic GEE's sandwich standard errors differ in the 15th digit between one
+    and two threads), and by default that is the number of cores: a table would not reproduce
+    bit for bit on another machine. One thread also costs less: the GEE and mixed model of
+    ``huang2024_dynamic`` take 11 s of CPU instead of 18 s on two cores, with the same wall time
+    (the threads mostly wait on each other at these sizes), and ``hcvstr analyze --jobs`` runs
+    steps side by side anyway.
+    """
+    @functools.wraps(fit)
+    def run(*args, **kwargs):
+        with _BLAS.limit(limits=1, user_api="blas"):
+            return fit(*args, **kwargs)
+    return run
+
+
+@_one_blas_thread
 def mixed_model(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                 reml: bool = True, ci_level: float = 0.95) -> pd.DataFrame:
     """Linear mixed model with a random intercept per subject.
@@ -433,6 +459,41 @@ def _formula_columns(data: pd.DataFrame, formula: str) -> list[str]:
     return list(dict.fromkeys(found))
 
 
+class _GEE(GEE):
+    """statsmodels' GEE with the Mancl–DeRouen bias-reduced sandwich in Woodbury form.
+
+    ``GEE._bc_covmat`` solves ``(I − H_ii) a_i = r_i`` with an n_i × n_i LU factorisation per
+    cluster (1500 × 1500 for a rat of huang2024): O(n_i³). ``H_ii = D_i C (V_i⁻¹ D_i)'`` has rank
+    p (``C`` the naive covariance), so ``(I − U W)⁻¹ r = r + U (I_p − W U)⁻¹ W r`` with
+    ``U = D_i``, ``W = C (V_i⁻¹ D_i)'`` needs a p × p solve only: the same estimator, equal to
+    statsmodels' to rounding (a test compares them); the GEE of ``huang2024_dynamic`` (40 rats ×
+    1500 trials) takes 0.46 s of CPU instead of 5.0 s.
+    """
+
+    def _bc_covmat(self, cov_naive):
+        cov_naive = cov_naive / self.scaling_factor
+        scale = self.estimate_scale()
+        bcm = 0
+        for i in range(self.num_group):
+            expval, lpr = self.cached_means[i]
+            resid = self.endog_li[i] - expval
+            dmat = self.mean_deriv(self.exog_li[i], lpr)
+            sdev = np.sqrt(self.family.variance(expval))
+            rslt = self.cov_struct.covariance_matrix_solve(expval, i, sdev, (dmat,))
+            if rslt is None:
+                return None
+            w = cov_naive @ (rslt[0] / scale).T                      # p × n_i
+            aresid = resid + dmat @ np.linalg.solve(np.eye(w.shape[0]) - w @ dmat, w @ resid)
+            rslt = self.cov_struct.covariance_matrix_solve(expval, i, sdev, (aresid,))
+            if rslt is None:
+                return None
+            f = self.weights_li[i] if self.weights is not None else 1.0
+            srt = f * np.dot(dmat.T, rslt[0]) / scale
+            bcm += np.outer(srt, srt)
+        return np.dot(cov_naive, np.dot(bcm, cov_naive)) * self.scaling_factor
+
+
+@_one_blas_thread
 def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
                  ci_level: float = 0.95) -> pd.DataFrame:
     """Logistic regression of a binary outcome by GEE, exchangeable within subject.
@@ -460,8 +521,8 @@ def logistic_gee(data: pd.DataFrame, formula: str, *, groups: str = "subject",
     used = _formula_columns(data, formula) + [groups]
     d = _numeric(data[used].dropna())
     n_g = d[groups].nunique()
-    model = smf.gee(formula, groups, _categorical(d, formula), family=families.Binomial(),
-                    cov_struct=cov_struct.Exchangeable())
+    model = _GEE.from_formula(formula, groups, _categorical(d, formula),
+                              family=families.Binomial(), cov_struct=cov_struct.Exchangeable())
     gee_formula = (f"logit P({formula.split('~')[0].strip()} = 1) = "
                    f"{formula.split('~', 1)[1].strip()}; clusters = {groups}")
     why = _singular_design(model.exog, model.exog_names) or _separation(
@@ -528,6 +589,7 @@ def _separation(d: pd.DataFrame, formula: str, x: np.ndarray, y: np.ndarray) -> 
             "or stats.paired on stats.per_rat)")
 
 
+@_one_blas_thread
 def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
              subject: str = "subject") -> pd.DataFrame:
     """Repeated-measures ANOVA on subject means of a balanced within-subject design.

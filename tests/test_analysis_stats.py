@@ -178,3 +178,50 @@ def test_holm_matches_statsmodels_bit_for_bit():
             reject, adjusted, _, _ = multipletests(p, alpha=0.05, method="holm")
             mine = _holm(p, 0.05)
             assert np.array_equal(mine[0], reject) and mine[1].tobytes() == adjusted.tobytes()
+
+
+def test_fits_run_on_one_blas_thread_so_tables_do_not_depend_on_the_core_count(monkeypatch):
+    """A fit's last digits depend on OpenBLAS's thread count (the GEE's sandwich LU solve);
+    every fit runs on one thread, so a table is the same on any machine and in any process."""
+    import statsmodels.genmod.generalized_estimating_equations as gee_mod
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    seen = []
+    original = gee_mod.GEE.fit
+
+    def spy(self, *args, **kwargs):
+        seen.append({d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"})
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(gee_mod.GEE, "fit", spy)
+    before = {d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"}
+    f = "correct ~ C(group, Treatment('lesion'))"
+    data = planted_binary(5, log_odds=1.0)
+    tables = []
+    for limit in (None, 2):             # the process's own limit (all cores), then 2 threads
+        with threadpool_limits(limits=limit, user_api="blas"):
+            tables.append(stats.logistic_gee(data, f))
+    assert seen == [{1}, {1}]
+    pd.testing.assert_frame_equal(tables[0], tables[1], check_exact=True)
+    after = {d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"}
+    assert after == before                                            # the limit is undone
+
+
+def test_gee_bias_reduced_sandwich_in_woodbury_form_equals_statsmodels():
+    """The p × p (Woodbury) solve of the Mancl–DeRouen correction is statsmodels' n_i × n_i one,
+    to rounding, with unequal clusters and a numeric covariate; the estimates are the same fit."""
+    from statsmodels.genmod import cov_struct, families
+    from statsmodels.genmod.generalized_estimating_equations import GEE
+
+    rng = np.random.default_rng(11)
+    d = planted_binary(12, log_odds=0.8, n_trials=60)
+    d = d.drop(index=rng.choice(len(d), 300, replace=False)).reset_index(drop=True)
+    d["x"] = rng.normal(size=len(d))
+    f = "correct ~ C(group, Treatment('lesion')) + x"
+    fits = [cls.from_formula(f, "subject", d.assign(correct=d["correct"].astype(float)),
+                             family=families.Binomial(), cov_struct=cov_struct.Exchangeable())
+            .fit(cov_type="bias_reduced") for cls in (stats._GEE, GEE)]
+    ours, theirs = fits
+    assert np.array_equal(ours.params, theirs.params)
+    np.testing.assert_allclose(ours.cov_params(), theirs.cov_params(), rtol=1e-10, atol=0)
+    assert not np.allclose(ours.cov_params(), theirs.cov_robust, rtol=1e-3)  # the BC one
