@@ -526,13 +526,13 @@ def _run_shared(i: int) -> _StepResult:
 
 
 #: The steps in the order the workers take them: the longest first, so that two processes
-#: finish together (the logistic GEE's bias-reduced sandwich solves one n × n system per rat;
-#: the mixed model's REML fit; the trial table's CSV of 60 000 rows in huang2024; the
-#: scorecard's models; the sweep and learning figures bootstrap every episode).
-_LONGEST_FIRST = ("statistics: accuracy logistic GEE", "statistics: VTE mixed model",
-                  "table: trials", "findings scorecard", "figure: sweep depth and certainty",
-                  "figure: learning curves", "figure: behavioural VTE (zIdPhi)",
-                  "figure: theta sweep", "figure: accuracy", "statistics: VTE around switches")
+#: finish together (the mixed model's REML fit; the trial table's CSV of 60 000 rows in
+#: huang2024; the scorecard's models; the sweep and learning figures bootstrap every episode;
+#: the logistic GEE, 0.5 s since its sandwich is solved in Woodbury form).
+_LONGEST_FIRST = ("statistics: VTE mixed model", "table: trials", "findings scorecard",
+                  "figure: sweep depth and certainty", "figure: learning curves",
+                  "figure: behavioural VTE (zIdPhi)", "figure: theta sweep", "figure: accuracy",
+                  "statistics: accuracy logistic GEE", "statistics: VTE around switches")
 
 
 def _order() -> list[int]:
