@@ -629,12 +629,17 @@ def anova_rm(data: pd.DataFrame, depvar: str, within: Sequence[str], *,
                           f"subjects {', '.join(map(str, lacking[:6]))} lack some: use "
                           "mixed_model for unbalanced data")
     keep = counts.index[counts == n_cells]
+    if len(keep) < 2:
+        raise MissingData(f"AnovaRM needs at least two subjects, got {len(keep)}: add subjects "
+                          "to the protocol's [cohort], e.g. `subjects = 10`")
     cells = cells[cells[subject].isin(keep)]
-    res = AnovaRM(cells, depvar, subject, within=within).fit()
+    with np.errstate(divide="ignore", invalid="ignore"):   # no error variance: NaN F and p
+        res = AnovaRM(cells, depvar, subject, within=within).fit()
     rows = []
     for term, r in res.anova_table.iterrows():
         f, df1, df2 = float(r["F Value"]), float(r["Num DF"]), float(r["Den DF"])
-        if not (np.isfinite(f) and df2 / (f * df1 + df2) >= math.sqrt(np.finfo(float).eps)):
+        if not (np.isfinite(f) and df2 > 0
+                and df2 / (f * df1 + df2) >= math.sqrt(np.finfo(float).eps)):
             rows.append(dict(analysis="repeated-measures ANOVA", term=str(term),
                              statistic_name="F", df=df1, df_denom=df2,
                              effect_size_name="partial eta^2", n_subjects=int(len(keep)),

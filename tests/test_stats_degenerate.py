@@ -14,6 +14,7 @@ import pytest
 import statsmodels.formula.api as smf
 from _analysis_data import planted_binary, planted_trials
 from hcvstr.analysis import stats
+from hcvstr.analysis.data import MissingData
 
 F_MIXED = "vte ~ C(group, Treatment('lesion')) * C(trial_type, Treatment('post'))"
 T_GROUP = "C(group, Treatment('lesion'))[T.sham]"
@@ -180,6 +181,16 @@ def test_anova_without_error_variance_is_not_estimable():
     a = stats.anova_rm(d, "vte", ["trial_type"]).iloc[0]
     assert np.isnan(a["statistic"]) and np.isnan(a["p"])
     assert a["note"].startswith("not estimable: no error variance")
+
+
+def test_anova_of_one_subject_says_so_and_warns_of_nothing():
+    import warnings
+
+    d = planted_trials(0, within=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MissingData, match="at least two subjects, got 1"):
+            stats.anova_rm(d[d["subject"] == 0], "vte", ["trial_type"])
 
 
 # ----------------------------------------------------------------------------------------------
