@@ -279,21 +279,22 @@ def bench_dask(subjects: int = 16, episodes: int = 6000, n: int = 30) -> dict:
 
     The cohort runner's own Dask path (:mod:`hcvstr.cohort`: one task per subject). The
     cluster's start-up (worker processes, importing hcvstr, loading the compiled code) is timed
-    apart: a warm-up cohort runs first on each cluster, so the timed run measures the
-    scale-out of the work itself; the start-up is printed beside it.
+    apart: a warm-up subject runs first on *every* worker (``Client.run``; a warm-up cohort
+    submitted as tasks could land on one worker and leave the other to load the compiled code,
+    about 1.5 s, inside the timed run), so the timed run measures the scale-out of the work
+    itself; the start-up is printed beside it.
     """
-    from hcvstr.cohort import _dask_client, _on_dask
+    from hcvstr.cohort import _dask_client, _on_dask, subject_job
 
     protocol = _cohort_protocol(n, subjects, episodes, record=False)
-    warm = _cohort_protocol(n, 2, 1, record=False)
+    warm = _cohort_protocol(n, 1, 1, record=False)
     times: dict[int, list[float]] = {1: [], 2: []}
     start: dict[int, list[float]] = {1: [], 2: []}
     loads = [os.getloadavg()[0]]
     for workers in (1, 2, 2, 1):                            # interleaved, each twice
         t0 = time.perf_counter()
         with _dask_client("local", workers) as client:
-            for _ in _on_dask(client, warm, list(range(warm.n_subjects)), lambda k: None):
-                pass
+            assert len(client.run(subject_job, warm, 0)) == workers
             start[workers].append(time.perf_counter() - t0)
             t1 = time.perf_counter()
             done = sum(1 for _ in _on_dask(client, protocol, list(range(subjects)),
