@@ -29,7 +29,9 @@ issue 12: < 1 GB).
 
 **Scale-out**: the same cohort of rats run by :func:`hcvstr.cohort.run_cohort` on a Dask
 ``LocalCluster`` of 1 and of 2 workers (goal: ≥ 1.8× on 2 cores); the load average is printed
-beside it, since other processes take cores from the workers.
+beside it, since other processes take cores from the workers, and the machine's own ceiling,
+the same work in two plain processes against one (on the 2-core VM this was measured on, each
+process runs about a third slower while the other is busy, so the ceiling is about 1.5×).
 """
 
 from __future__ import annotations
@@ -274,6 +276,42 @@ def bench_memory(n: int = 100, subjects: int = 40, episodes: int = 5) -> list[di
 
 # -- scale-out -----------------------------------------------------------------------------------
 
+def _warm_process(protocol) -> None:
+    """A pool worker's initializer: load the compiled code before anything is timed."""
+    from hcvstr.cohort import subject_job
+    subject_job(protocol, 0)
+
+
+def _nap(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _ceiling(protocol, warm, subjects: int) -> float:
+    """This machine's own two-process speed-up on the same work, without Dask.
+
+    The cohort's subjects run in one and in two warmed, plain worker processes
+    (``ProcessPoolExecutor``): what two cores give at best, whatever the scheduler. On a
+    virtual machine whose two cores share one physical core or its caches, each process runs
+    slower when both are busy, and no scheduler can do better than this.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from hcvstr.cohort import subject_job
+
+    times = {}
+    for workers in (1, 2):
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_warm_process, initargs=(warm,)) as pool:
+            # every worker started and warmed (each nap holds one worker until all exist)
+            assert len(set(pool.map(_nap, [1.0] * workers))) == workers
+            t0 = time.perf_counter()
+            list(pool.map(subject_job, [protocol] * subjects, range(subjects)))
+            times[workers] = time.perf_counter() - t0
+    return times[1] / times[2]
+
+
 def bench_dask(subjects: int = 16, episodes: int = 6000, n: int = 30) -> dict:
     """Wall time of one cohort on a Dask LocalCluster of 1 worker and of 2 workers.
 
@@ -282,7 +320,8 @@ def bench_dask(subjects: int = 16, episodes: int = 6000, n: int = 30) -> dict:
     apart: a warm-up subject runs first on *every* worker (``Client.run``; a warm-up cohort
     submitted as tasks could land on one worker and leave the other to load the compiled code,
     about 1.5 s, inside the timed run), so the timed run measures the scale-out of the work
-    itself; the start-up is printed beside it.
+    itself; the start-up is printed beside it. Beside it, :func:`_ceiling`: the speed-up two
+    plain processes get on the same work, the most any scheduler can get on this machine.
     """
     from hcvstr.cohort import _dask_client, _on_dask, subject_job
 
@@ -302,15 +341,18 @@ def bench_dask(subjects: int = 16, episodes: int = 6000, n: int = 30) -> dict:
             times[workers].append(time.perf_counter() - t1)
         assert done == subjects
         loads.append(os.getloadavg()[0])
+    ceiling = _ceiling(protocol, warm, subjects)
+    loads.append(os.getloadavg()[0])
     one, two = min(times[1]), min(times[2])
     print(f"scale-out: {subjects} rats x {episodes} episodes ({n}x{n} maze, vte-dyna-q), one "
           f"task per rat on a Dask LocalCluster: 1 worker {one:.1f} s, 2 workers {two:.1f} s, "
           f"speed-up {one / two:.2f}x (goal >= 1.8x; best of two runs each; cluster start-up "
-          f"and warm-up {min(start[1]):.1f} s / {min(start[2]):.1f} s, not included); "
-          f"{os.cpu_count()} cores, load average {min(loads):.1f}-{max(loads):.1f} "
-          "(1-minute, including this run)", flush=True)
+          f"and warm-up {min(start[1]):.1f} s / {min(start[2]):.1f} s, not included); the same "
+          f"work in 2 plain processes against 1 (this machine's ceiling): {ceiling:.2f}x, so "
+          f"Dask gets {one / two / ceiling:.0%} of it; {os.cpu_count()} cores, load average "
+          f"{min(loads):.1f}-{max(loads):.1f} (1-minute, including this run)", flush=True)
     return {"one_worker_s": times[1], "two_workers_s": times[2], "speedup": one / two,
-            "startup_s": start, "load": loads}
+            "ceiling": ceiling, "startup_s": start, "load": loads}
 
 
 def check_reference(n_seeds: int = 3) -> None:
