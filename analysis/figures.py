@@ -373,8 +373,9 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
     """Write ``fig`` as ``out_dir/name.<format>`` for each format; returns the paths.
 
     The first format is laid out (constrained layout, tight bounding box) as ``savefig`` does;
-    the others reuse that layout and box instead of laying the figure out again (a second
-    draw each). PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
+    the others reuse that layout and box instead of laying the figure out again: one draw each,
+    not two (with any layout engine set, even ``"none"``'s placeholder, ``savefig`` first draws
+    the figure once more to lay it out). PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
     (:func:`_font_subset`).
     """
     out = Path(out_dir)
@@ -394,12 +395,14 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
                     finally:
                         fig.set_dpi(shown)
             else:
+                # no layout engine at all (not even "none"'s placeholder, for which savefig
+                # still lays the figure out in a dry-run draw): the layout is the first format's
                 engine = fig.get_layout_engine()
-                fig.set_layout_engine("none")
+                fig._layout_engine = None
                 try:
                     fig.savefig(p, dpi=dpi, format=f, bbox_inches=box)
                 finally:
-                    fig.set_layout_engine(engine)
+                    fig._layout_engine = engine
             paths.append(p)
     return paths
 
