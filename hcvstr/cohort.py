@@ -330,9 +330,10 @@ def _spawn_pool(jobs: int) -> ProcessPoolExecutor:
 def _ctrl_c_after() -> Iterator[None]:
     """Hold a Ctrl-C until the block (a part's write) is done, then raise it.
 
-    A KeyboardInterrupt inside the netCDF library's write can leave the lock xarray holds around
-    it taken, and the next write of the process (``reproduce`` goes on to clean up and write)
-    then waits for it for ever; a part takes a tenth of a second to write.
+    A part is then whole or absent, never a half-written temporary file that the next run must
+    clean up (a part takes a few milliseconds to write). When parts were netCDF, a
+    KeyboardInterrupt inside the library's write could also leave the lock xarray holds around
+    it taken, and ``reproduce``'s next write waited for it for ever.
     """
     main = threading.current_thread() is threading.main_thread()
     if not main or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:

@@ -3,7 +3,8 @@
 Every variable is declared once in :data:`VARIABLES` (dims, dtype, CF ``long_name`` and
 ``units``); :func:`subject_dataset` fills them for one subject, :func:`combine` stacks the subjects
 of a run into one dataset. A run keeps each finished subject as a one-subject dataset in
-``<OUT>.parts/`` (:class:`PartStore`), and the final file is always combined from those parts: a
+``<OUT>.parts/`` (:class:`PartStore`, one ``.npz`` each), and the final file is combined from the
+subjects, from memory or, for those a resumed run did not run again, from their parts: a
 resumed, a parallel and a serial run therefore write the same bytes for the same data. Files are
 written atomically (a temporary file in the same directory, then :func:`os.replace`), so an
 interrupted run never leaves a truncated file under the final name.
@@ -17,6 +18,7 @@ import json
 import os
 import secrets
 import shutil
+import zipfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -367,23 +369,23 @@ def _encoding(ds: xr.Dataset) -> dict:
             if v.dtype.kind in "biuf"}
 
 
-def write_atomic(ds: xr.Dataset, path: Path, *, part: bool = False) -> None:
-    """Write ``ds`` to ``path`` as netCDF4 through a temporary file in the same directory.
-
-    Every numeric variable is compressed (zlib level 4, lossless). ``part``: a run's temporary
-    one-subject file (:class:`PartStore`), written for speed instead: uncompressed, and text as
-    character arrays rather than netCDF variable-length strings (7× faster to write: 0.07
-    against 0.49 s for a subject of ``huang2024_static``); it reads back to the same values.
-    """
+def _atomic(path: Path, write) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    encoding = ({name: {"dtype": "S1"} for name, v in ds.variables.items()
-                 if v.dtype.kind == "U"} if part else _encoding(ds))
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_atomic(ds: xr.Dataset, path: Path) -> None:
+    """Write ``ds`` to ``path`` as netCDF4 through a temporary file in the same directory.
+
+    Every numeric variable is compressed (zlib level 4, lossless).
+    """
+    _atomic(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=_encoding(ds)))
 
 
 def read(path: Path) -> xr.Dataset:
@@ -392,8 +394,56 @@ def read(path: Path) -> xr.Dataset:
         return ds.load()
 
 
+def _write_part(ds: xr.Dataset, path: Path) -> None:
+    """Write one subject's dataset as an uncompressed ``.npz``.
+
+    Each variable's array, and a JSON member ``meta`` with the names, dims, attributes (an
+    array attribute, such as CF ``flag_values``, as its list and dtype) and which variables are
+    coordinates. A part lives only until its run ends and is written for speed: 0.006 s for a
+    subject of ``huang2024_static``, against 0.08 s as netCDF (HDF5 costs about a millisecond
+    per variable). Numbers and text only: nothing in it needs pickle to be read.
+    """
+    names = list(ds.variables)
+    meta = {"attrs": _json_attrs(ds.attrs), "coords": [n for n in names if n in ds.coords],
+            "vars": [[n, list(ds.variables[n].dims), _json_attrs(ds.variables[n].attrs)]
+                     for n in names]}
+    arrays = {f"v{i}": ds.variables[n].values for i, n in enumerate(names)}
+    if any(a.dtype.kind == "O" for a in arrays.values()):
+        raise TypeError("a part holds numbers and text only (no object arrays)")
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    _atomic(path, write)
+
+
+def _json_attrs(attrs) -> dict:
+    return {k: {"array": v.tolist(), "dtype": v.dtype.str} if isinstance(v, np.ndarray) else v
+            for k, v in attrs.items()}
+
+
+def _attrs(attrs: dict) -> dict:
+    return {k: np.array(v["array"], dtype=v["dtype"]) if isinstance(v, dict) else v
+            for k, v in attrs.items()}
+
+
+def _part_meta(z) -> dict:
+    return json.loads(z["meta"].tobytes().decode())
+
+
+def _read_part(path: Path) -> xr.Dataset:
+    """The one-subject dataset :func:`_write_part` kept (read without pickle)."""
+    with np.load(path, allow_pickle=False) as z:
+        meta = _part_meta(z)
+        variables = {n: xr.Variable(dims, z[f"v{i}"], _attrs(attrs))
+                     for i, (n, dims, attrs) in enumerate(meta["vars"])}
+    coords = {n: variables.pop(n) for n in meta["coords"]}
+    return xr.Dataset(variables, coords=coords, attrs=_attrs(meta["attrs"]))
+
+
 class PartStore:
-    """The finished subjects of one run, one netCDF file each, in ``<OUT>.parts/``.
+    """The finished subjects of one run, one ``.npz`` file each, in ``<OUT>.parts/``.
 
     Parameters
     ----------
@@ -426,30 +476,30 @@ class PartStore:
             tmp.unlink()
 
     def _path(self, subject: int) -> Path:
-        return self.dir / f"subject-{subject:05d}.nc"
+        return self.dir / f"subject-{subject:05d}.npz"
 
     def done(self) -> set[int]:
         """Subjects whose part is complete and belongs to this run."""
         out = set()
-        for path in self.dir.glob("subject-*.nc"):
+        for path in self.dir.glob("subject-*"):
             try:
-                with xr.open_dataset(path, engine="netcdf4") as ds:
-                    ok = ds.attrs.get("run_key") == self.key
-            except (OSError, ValueError):
+                with np.load(path, allow_pickle=False) as z:
+                    ok = _part_meta(z)["attrs"].get("run_key") == self.key
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
                 ok = False
-            if ok:
+            if ok and path.suffix == ".npz":
                 out.add(int(path.stem.split("-")[1]))
             else:
                 path.unlink()
         return out
 
     def write(self, subject: int, ds: xr.Dataset) -> None:
-        """Keep a finished subject (written for speed: a part lives only until the run ends)."""
-        write_atomic(ds, self._path(subject), part=True)
+        """Keep a finished subject (:func:`_write_part`)."""
+        _write_part(ds, self._path(subject))
 
     def read(self, subject: int) -> xr.Dataset:
         """One subject's part."""
-        return read(self._path(subject))
+        return _read_part(self._path(subject))
 
     def read_all(self, n_subjects: int) -> list[xr.Dataset]:
         """Every subject's part, in subject order."""

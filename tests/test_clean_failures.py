@@ -104,9 +104,9 @@ def _ctrl_c_once_a_part_exists(p, where, pattern=""):
     0.3 s later if it still runs (a second Ctrl-C never hangs). Returns (stderr, seconds)."""
     try:
         deadline = time.monotonic() + 240
-        while not list(where.glob(pattern + "subject-*.nc")) and time.monotonic() < deadline:
+        while not list(where.glob(pattern + "subject-*.npz")) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert list(where.glob(pattern + "subject-*.nc")), "no subject finished in time"
+        assert list(where.glob(pattern + "subject-*.npz")), "no subject finished in time"
         t0 = time.monotonic()
         os.killpg(p.pid, signal.SIGINT)
         time.sleep(0.3)
@@ -135,7 +135,7 @@ def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
     assert p.returncode in (130, -signal.SIGINT), err
     assert elapsed < 2.0, elapsed
     assert "Traceback" not in err and "interrupted" in err
-    assert list(parts.glob("subject-*.nc")) and not out.exists()
+    assert list(parts.glob("subject-*.npz")) and not out.exists()
 
 
 @pytest.mark.slow

@@ -97,11 +97,11 @@ def test_killed_run_resumes_to_the_same_result(tmp_path, monkeypatch):
     proc = subprocess.Popen([sys.executable, "-m", "hcvstr", "run", *args, "-o", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
-    while not list(parts.glob("subject-*.nc")) and time.monotonic() < deadline:
+    while not list(parts.glob("subject-*.npz")) and time.monotonic() < deadline:
         time.sleep(0.01)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    kept = len(list(parts.glob("subject-*.nc")))
+    kept = len(list(parts.glob("subject-*.npz")))
     protocol = load_protocol("huang2024_static").shortened(subjects=3, episodes_scale=0.1)
     assert 1 <= kept < protocol.n_subjects, "the run was not interrupted mid-way"
     assert not out.exists()
@@ -117,8 +117,8 @@ def test_killed_run_resumes_to_the_same_result(tmp_path, monkeypatch):
 
 
 def test_a_part_reads_back_to_the_subject_it_kept(tmp_path, protocol):
-    """Parts are written for speed (uncompressed, text as characters); the run's file is the same
-    whether a subject comes from memory or from its part (as when a run resumes)."""
+    """Parts are written for speed (``.npz``); the run's file is the same whether a subject
+    comes from memory or from its part (as when a run resumes)."""
     store = PartStore(tmp_path / "p.nc", run_key(protocol))
     fresh = [subject_job(protocol, s) for s in range(protocol.n_subjects)]
     for s, ds in enumerate(fresh):
@@ -126,6 +126,23 @@ def test_a_part_reads_back_to_the_subject_it_kept(tmp_path, protocol):
     xr.testing.assert_identical(without_created(combine(fresh, protocol)),
                                 without_created(combine(store.read_all(protocol.n_subjects),
                                                         protocol)))
+
+
+def test_a_broken_or_foreign_part_is_run_again(tmp_path, protocol):
+    """A part cut short, or a file that is not a part (an older run's netCDF part), is deleted
+    and its subject run again; a whole part is kept, and read without pickle."""
+    out = tmp_path / "p.nc"
+    store = PartStore(out, run_key(protocol))
+    store.write(0, subject_job(protocol, 0))
+    store.write(1, subject_job(protocol, 1))
+    whole = (store.dir / "subject-00001.npz").read_bytes()
+    (store.dir / "subject-00001.npz").write_bytes(whole[: len(whole) // 2])
+    (store.dir / "subject-00002.nc").write_bytes(b"CDF\x01 not a part")
+    assert PartStore(out, run_key(protocol)).done() == {0}
+    assert sorted(p.name for p in store.dir.glob("subject-*")) == ["subject-00000.npz"]
+    run_cohort(protocol, out, progress=False)
+    fresh = run_cohort(protocol, tmp_path / "fresh.nc", progress=False)
+    xr.testing.assert_identical(without_created(read(fresh)), without_created(read(out)))
 
 
 def test_parts_of_another_run_are_refused_unless_forced(tmp_path, protocol):
