@@ -256,7 +256,7 @@ def history_dataset(history: History) -> xr.Dataset:
 
 def _traces(protocol: Protocol, run: SubjectRun) -> dict[str, np.ndarray]:
     """Trajectory and sweep arrays of one subject's recorded episodes (padded to its longest)."""
-    world = protocol.world()
+    world = run.world if run.world is not None else protocol.world()   # only its cells' x, y
     actions = list(move_actions(protocol.moves))
     traces = [run.traces[k] for k in protocol.record]
     n_steps = max(len(tr["action"]) for tr in traces)

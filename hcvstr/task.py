@@ -32,7 +32,7 @@ import numpy as np
 from .dorsal_striatum import epsilon_at
 from .protocol import Phase, Protocol
 from .rat import SUMMARY_FIELDS, Rat
-from .worlds import Maze
+from .worlds import GridWorld, Maze
 
 __all__ = ["AREAS", "BLOCK", "SubjectRun", "subject_rng", "run_subject"]
 
@@ -59,6 +59,8 @@ class SubjectRun:
         Per-step traces of the recorded episodes, by episode index.
     silenced : dict of str to ndarray
         Per lesionable area (:data:`AREAS`), a bool per episode: whether it was silenced then.
+    world : GridWorld, optional
+        The subject's world (its cells' coordinates place the traces), as the run left it.
     """
 
     group: int
@@ -67,6 +69,7 @@ class SubjectRun:
     events: dict[str, np.ndarray]
     traces: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)
     silenced: dict[str, np.ndarray] = field(default_factory=dict)
+    world: GridWorld | None = None
 
 
 def subject_rng(root_seed: int, group: int, subject_in_group: int) -> np.random.Generator:
@@ -156,7 +159,7 @@ def run_subject(protocol: Protocol, group: int, subject_in_group: int, *,
             k += n
             if progress is not None:
                 progress(n)
-    return _collect(trials, group, subject_in_group)
+    return _collect(trials, group, subject_in_group, world)
 
 
 def _draw(rng: np.random.Generator, options: tuple[str, ...], n: int) -> list[str]:
@@ -188,7 +191,8 @@ def _terminals(phase: Phase, places: tuple[str, ...], goal: str, start: str) -> 
     return tuple(p for p in places if p not in (goal, start))
 
 
-def _collect(trials: _Trials, group: int, subject_in_group: int) -> SubjectRun:
+def _collect(trials: _Trials, group: int, subject_in_group: int,
+             world: GridWorld) -> SubjectRun:
     """Join the blocks' histories into whole-run columns."""
     hs = trials.histories
     episodes = {k: np.concatenate([h.episodes[k] for h in hs]) for k in SUMMARY_FIELDS}
@@ -203,4 +207,4 @@ def _collect(trials: _Trials, group: int, subject_in_group: int) -> SubjectRun:
               for e, tr in h.traces.items()}
     silenced = {area: np.array([area in s for s in trials.silenced], dtype=bool)
                 for area in AREAS}
-    return SubjectRun(group, subject_in_group, episodes, events, traces, silenced)
+    return SubjectRun(group, subject_in_group, episodes, events, traces, silenced, world)
