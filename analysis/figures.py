@@ -375,8 +375,8 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, *,
     The first format is laid out (constrained layout, tight bounding box) as ``savefig`` does;
     the others reuse that layout and box instead of laying the figure out again: one draw each,
     not two (with any layout engine set, even ``"none"``'s placeholder, ``savefig`` first draws
-    the figure once more to lay it out). PDF (and PS) files embed TrueType (Type 42) fonts, subset once per process
-    (:func:`_font_subset`).
+    the figure once more to lay it out). PDF (and PS) files embed TrueType (Type 42) fonts,
+    subset once per process (:func:`_font_subset`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
