@@ -35,16 +35,13 @@ from __future__ import annotations
 
 # basic
 import datetime as _dt
-import functools
 import json
 import multiprocessing
 import os
 import signal
 import subprocess
 import sys
-import threading
 import time
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -262,112 +259,32 @@ def _lane_analyse(*args) -> _Analysis:
     return _analyse(*args, progress=_LANE_PROGRESS)
 
 
-class _Lane:
-    """Forked processes that analyse each dataset while the next protocol runs.
+def _lane(jobs: int, progress: Callable[[str], object]) -> ProcessPoolExecutor | None:
+    """One forked process that analyses each dataset while the next protocol runs.
 
-    While protocols still run, one analysis at a time: the cohort's workers have the cores,
-    and the analysis fills their serial stretches (two analyses beside the runs were tried and
-    gave no better total). Once the last run is done (:meth:`widen`), up to ``width`` at
-    once, so that the analyses left do not queue behind each other while a core is idle. Every
-    worker is forked here, before any other process or thread exists, so that each fork copies
-    a quiet process; a dispatcher thread (started after the forks) hands them the analyses.
-    """
-
-    def __init__(self, width: int):
-        self.pool = ProcessPoolExecutor(max_workers=width,
-                                        mp_context=multiprocessing.get_context("fork"),
-                                        initializer=_lane_init)
-        for f in [self.pool.submit(int) for _ in range(width)]:   # fork them all now
-            f.result()
-        self.width, self.limit, self.running, self.closed = width, 1, 0, False
-        self.queue: deque = deque()
-        self.cv = threading.Condition()
-        self.thread = threading.Thread(target=self._dispatch, name="analysis-lane", daemon=True)
-        self.thread.start()
-
-    def submit(self, fn: Callable, *args) -> Future:
-        """Queue ``fn(*args)`` for a worker; its future."""
-        proxy: Future = Future()
-        with self.cv:
-            self.queue.append((proxy, fn, args))
-            self.cv.notify_all()
-        return proxy
-
-    def widen(self) -> None:
-        """From now on, up to ``width`` analyses at once."""
-        with self.cv:
-            self.limit = self.width
-            self.cv.notify_all()
-
-    def _dispatch(self) -> None:
-        while True:
-            with self.cv:
-                self.cv.wait_for(lambda: self.closed or (self.queue
-                                                         and self.running < self.limit))
-                if self.closed:
-                    return
-                proxy, fn, args = self.queue.popleft()
-                self.running += 1
-            try:
-                inner = self.pool.submit(fn, *args)
-            except RuntimeError as err:          # the pool is shut down (Ctrl-C)
-                proxy.set_exception(err)
-                return
-            inner.add_done_callback(functools.partial(self._done, proxy))
-
-    def _done(self, proxy: Future, inner: Future) -> None:
-        if proxy.done():                         # cancelled by stop()
-            pass
-        elif inner.cancelled():
-            proxy.cancel()
-        elif inner.exception() is not None:
-            proxy.set_exception(inner.exception())
-        else:
-            proxy.set_result(inner.result())
-        with self.cv:
-            self.running -= 1
-            self.cv.notify_all()
-
-    def shutdown(self) -> None:
-        """Wait for every queued analysis, then stop the workers."""
-        with self.cv:
-            self.cv.wait_for(lambda: not self.queue and self.running == 0)
-            self.closed = True
-            self.cv.notify_all()
-        self.thread.join()
-        self.pool.shutdown(wait=True)
-
-    def stop(self) -> None:
-        """Stop the workers without waiting for their analyses to finish (Ctrl-C)."""
-        with self.cv:
-            self.closed = True
-            for proxy, _, _ in self.queue:
-                proxy.cancel()
-            self.queue.clear()
-            self.cv.notify_all()
-        procs = list((getattr(self.pool, "_processes", None) or {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            proc.terminate()
-            proc.join(timeout=1.0)
-
-
-#: At most this many analyses at once once the runs are done (each with its own step workers).
-LANE_WIDTH = 4
-
-
-def _lane(jobs: int, progress: Callable[[str], object]) -> _Lane | None:
-    """The analysis lane (:class:`_Lane`, ``min(jobs, LANE_WIDTH)`` workers).
-
-    None where the platform cannot fork, or with ``jobs == 1`` (everything then runs here, in
-    order).
+    With ``jobs`` > 1 the analysis of a protocol overlaps the simulation of the next (the
+    analysis has serial stretches; the cohort's workers wait on their slowest subject). Made
+    before any other process or thread exists, so the fork copies a quiet process; None where
+    the platform cannot fork, or with ``jobs == 1`` (everything then runs here, in order).
     """
     global _LANE_PROGRESS
     if jobs < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return None
     _LANE_PROGRESS = progress
     _findings()
-    return _Lane(min(jobs, LANE_WIDTH))
+    lane = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"),
+                               initializer=_lane_init)
+    lane.submit(int).result()           # fork now
+    return lane
+
+
+def _stop(lane: ProcessPoolExecutor) -> None:
+    """Stop the lane's worker without waiting for its analysis to finish (Ctrl-C)."""
+    procs = list((getattr(lane, "_processes", None) or {}).values())
+    lane.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+        proc.join(timeout=1.0)
 
 
 @dataclass
@@ -445,16 +362,14 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
                     pr = todo.pop(0)
                     written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty,
                                                      progress)
-        if lane is not None:
-            lane.widen()                             # the runs are done: their cores are free
         for pr in todo:
             written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty, progress)
     except BaseException:
         if lane is not None:
-            lane.stop()
+            _stop(lane)
         raise
     if lane is not None:
-        lane.shutdown()
+        lane.shutdown(wait=True)
     return written
 
 
@@ -473,7 +388,7 @@ def _ready(pr: _PaperRun) -> bool:
 
 
 def _run_paper(name: str, items: list[tuple[str, Protocol, Path]], out: Path, jobs: int,
-               quick: bool, force: bool, bars: bool, lane: _Lane | None,
+               quick: bool, force: bool, bars: bool, lane: ProcessPoolExecutor | None,
                workers: LocalWorkers | None, progress: Callable[[str], object]) -> _PaperRun:
     """Run each protocol of a paper; analyse each dataset (in the lane, or here)."""
     pdir = out / name
