@@ -225,6 +225,23 @@ seed = 1
     return parse_protocol(text, source=f"bench-{n}x{n}.toml")
 
 
+def _peak_rss() -> int | None:
+    """This process's peak resident set size in bytes (Linux ``VmHWM``), or None elsewhere.
+
+    Not ``ru_maxrss``: Linux carries it over an ``exec`` from the process that was forked, so a
+    child started by a large parent (this benchmark, after its speed rounds) reports at least
+    the parent's size.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 def _memory_child(n: int, subjects: int, episodes: int, record: int) -> None:
     """In a fresh process: run the cohort in memory; print peak RSS and one rat's arrays."""
     import resource
@@ -241,7 +258,7 @@ def _memory_child(n: int, subjects: int, episodes: int, record: int) -> None:
     t0 = time.perf_counter()
     ds = run_protocol(protocol)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    peak = _peak_rss() or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(json.dumps({"maze": f"{n}x{n}", "cells": world.n_cells, "subjects": subjects,
                       "recorded": len(protocol.record),
                       "episodes": episodes, "peak_rss": peak, "rat_arrays": arrays,
