@@ -41,6 +41,7 @@ import dataclasses
 import hashlib
 import importlib.util
 import json
+import math
 import os
 import shutil
 import statistics
@@ -154,13 +155,19 @@ def _reference_contestant() -> _Contestant:
     return _Contestant("reference", make)
 
 
-def bench_speed(presets, rounds: int, compare: Path | None) -> dict:
-    """Interleaved rounds; per preset the median rate of each contestant and paired ratios."""
+def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = False) -> dict:
+    """Interleaved rounds; per preset the median rate of each contestant and paired ratios.
+
+    ``other_first``: the ``--compare`` checkout leads each preset's first round, so its compiled
+    code is loaded into the process before this checkout's (see :func:`balanced_compare`).
+    """
     contestants = [_hcvstr_contestant("hcvstr", hcvstr)]
     other = None
     if compare is not None:
         other = load_checkout(compare, "hcvstr_compare")
         contestants.append(_hcvstr_contestant(f"compare({compare.name})", other))
+        if other_first:
+            contestants.reverse()
     ref = _reference_contestant()
     # the model-free presets once more without the ventral striatum's certainty (a lesion that
     # changes no decision of theirs): what the certainty the dataset records costs per step
@@ -193,6 +200,37 @@ def bench_speed(presets, rounds: int, compare: Path | None) -> dict:
 
 
 # -- memory --------------------------------------------------------------------------------------
+
+def balanced_compare(presets, rounds: int, compare: Path, results: dict) -> dict:
+    """The ``--compare`` ratios with the order of loading balanced out.
+
+    In one process, the checkout whose compiled code is loaded first runs faster: a checkout
+    interleaved with a copy of itself measured 0.75–0.8 with the copy loaded second and
+    1.2–1.3 with it loaded first (SARSA, 6 rounds each, 2026-12-15). ``results`` (this process:
+    this checkout first) is therefore repeated in a fresh process with the other checkout first,
+    and each ratio reported as the geometric mean of the two, in which that bias cancels.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "other-first.json"
+        subprocess.run([sys.executable, __file__, "--only", "speed", "--rounds", str(rounds),
+                        "--presets", ",".join(presets), "--compare", str(compare),
+                        "--other-first", "--json", str(out)], check=True,
+                       stdout=subprocess.DEVNULL,
+                       env={**os.environ, "PYTHONPATH": str(HERE.parent)})
+        flipped = json.loads(out.read_text())["speed"]
+    label = f"compare({compare.name})"
+    balanced = {}
+    for preset, row in results.items():
+        a = row["ratio_to_hcvstr"].get(label)
+        b = flipped.get(preset, {}).get("ratio_to_hcvstr", {}).get(label)
+        if a is None or b is None:
+            continue
+        balanced[preset] = {"this_first": a, "other_first": b, "balanced": math.sqrt(a * b)}
+        print(f"{preset:18s} {label}/hcvstr {a:.2f} with this checkout loaded first, {b:.2f} "
+              f"with the other first: {math.sqrt(a * b):.2f} balanced "
+              f"(hcvstr {1 / math.sqrt(a * b):.2f}x the other)", flush=True)
+    return balanced
+
 
 def _cohort_protocol(n: int, subjects: int, episodes: int, algorithm: str = "vte-dyna-q",
                      record: bool = True):
@@ -400,6 +438,7 @@ def main() -> None:
     ap.add_argument("--check", action="store_true", help="check the reference and stop")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--memory-child", nargs=4, type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--other-first", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_child:
         _memory_child(*args.memory_child)
@@ -412,7 +451,11 @@ def main() -> None:
           f"{os.getloadavg()[0]:.1f}", flush=True)
     res: dict = {}
     if "speed" in only:
-        res["speed"] = bench_speed(args.presets.split(","), args.rounds, args.compare)
+        presets = args.presets.split(",")
+        res["speed"] = bench_speed(presets, args.rounds, args.compare, args.other_first)
+        if args.compare is not None and not args.other_first:
+            res["compare_balanced"] = balanced_compare(presets, args.rounds, args.compare,
+                                                       res["speed"])
     if "memory" in only:
         res["memory"] = bench_memory()
     if "scale-out" in only:
