@@ -17,7 +17,8 @@ and the median over rounds is printed, so that a busy machine moves the rates mo
 The contestants are this checkout (``hcvstr``), optionally another checkout (``--compare``, loaded
 under another package name; the rounds are repeated in a fresh process with the other checkout's
 code loaded first, and the two ratios' geometric mean printed, :func:`balanced_compare`), and for
-SARSA, Q-learning and Dyna-Q the minimal reference implementation of the same work (:mod:`reference_model_free`), and this checkout once more with
+SARSA, Q-learning and Dyna-Q the minimal reference implementation of the same work
+(:mod:`reference_model_free`), and this checkout once more with
 the ventral striatum lesioned (``no-certainty``: the same decisions, bit for bit, without the
 softmax certainty every decision computes for the dataset's ``certainty_mean``,
 ``deliberation_fraction`` and events), which shows what that certainty costs. Targets (issues
