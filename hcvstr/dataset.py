@@ -399,7 +399,7 @@ def _write_part(ds: xr.Dataset, path: Path) -> None:
 
     Each variable's array, and a JSON member ``meta`` with the names, dims, attributes (an
     array attribute, such as CF ``flag_values``, as its list and dtype) and which variables are
-    coordinates. A part lives only until its run ends and is written for speed: 0.006 s for a
+    coordinates. A part lives only until its run ends and is written for speed: 0.008 s for a
     subject of ``huang2024_static``, against 0.08 s as netCDF (HDF5 costs about a millisecond
     per variable). Numbers and text only: nothing in it needs pickle to be read.
     """
