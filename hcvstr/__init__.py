@@ -132,7 +132,13 @@ def _register_with_gymnasium() -> None:
 
 _register_with_gymnasium()
 
-from .params import AgentParams, ConfigError, RewardParams  # noqa: E402
+from .params import (  # noqa: E402
+    AgentParams,
+    ConfigError,
+    HcvstrWarning,
+    RewardParams,
+    UnreadParameterWarning,
+)
 from .rat import PRESETS, Episode, History, Lesion, Rat  # noqa: E402
 from .worlds import ACTIONS, GridWorld, Mover, parse_layout  # noqa: E402
 
@@ -144,12 +150,14 @@ __all__ = [
     "ConfigError",
     "Episode",
     "GridWorld",
+    "HcvstrWarning",
     "History",
     "Lesion",
     "Mover",
     "PRESETS",
     "Rat",
     "RewardParams",
+    "UnreadParameterWarning",
     "parse_layout",
     "__version__",
 ]

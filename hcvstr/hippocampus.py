@@ -27,7 +27,8 @@ cell silenced there is no model at all.
 from __future__ import annotations
 
 # basic
-from typing import NamedTuple
+import dataclasses
+from typing import Any, NamedTuple
 
 # framework
 import numpy as np
@@ -42,7 +43,7 @@ from .dorsal_striatum import (  # noqa: F401  (expected_max_next: the model's ex
     row_pick_tied,
     td_update,
 )
-from .params import Settings
+from .params import AgentParams, Settings
 from .ventral_striatum import (
     CERT_ENTROPY,
     CERT_MARGIN,
@@ -57,6 +58,7 @@ __all__ = [
     "Model",
     "SUCCESSOR_MOST_PROBABLE",
     "SUCCESSOR_SAMPLE",
+    "sweep_settings",
     "encode",
     "forget",
     "predict",
@@ -615,7 +617,9 @@ class Hippocampus:
     world : GridWorld
         The maze whose free cells are the place cells.
     place_field_sigma : float, default=1.0
-        Width of each place cell's Gaussian field (cells).
+        Width of each place cell's Gaussian field (cells), read only by the readout
+        :meth:`activity` (the rat's decisions never read place-cell activity: no run depends
+        on it, so it is not an :class:`~hcvstr.params.AgentParams` parameter).
     silenced : ndarray of bool, shape (n_cells,), optional
         Place cells silenced by a lesion.
     model_memory : int, default=0
@@ -822,38 +826,54 @@ class Hippocampus:
         return xy
 
     # -- the sweep (Python entry point) ------------------------------------------------------------
-    def sweep(self, s: int, V: np.ndarray, *, max_depth: int, depth_gamma: float, beta: float,
-              sweep_cert_thr: float, gate: bool = True, vstr_on: bool = True,
-              valid_now: np.ndarray | None = None, successor: str = "most-probable",
-              branch_end: str = "absorbing", value: str = "q-sum",
-              certainty_form: str = "margin", terminal: str = "cached",
-              volatility_tau: float | None = None,
-              rng: np.random.Generator | None = None):
-        """Run one forward sweep from state ``s`` (see :func:`sweep`).
+    def sweep(self, s: int, V: np.ndarray, params: AgentParams | None = None, *,
+              beta: float | None = None, gate: bool = True, vstr_on: bool = True,
+              valid_now: np.ndarray | None = None, rng: np.random.Generator | None = None,
+              **changes: Any):
+        """Run one forward sweep from state ``s`` as a rat with ``params`` would (:func:`sweep`).
+
+        Parameters
+        ----------
+        s : int
+            The state the sweep starts from.
+        V : ndarray, shape (n_states, 8)
+            The values the sweep reads (a rat's Q).
+        params : AgentParams, optional
+            The rat's parameters (default ``AgentParams()``, the rat's defaults): the sweep reads
+            ``max_depth``, ``sweep_gamma`` (or ``gamma``), ``sweep_cert_thr``,
+            ``sweep_successor``, ``sweep_branch_end``, ``sweep_value``, ``certainty_form``,
+            ``sweep_terminal`` and ``volatility_tau`` (:func:`sweep_settings`).
+        beta : float, optional
+            The inverse temperature as the sweep uses it (a rat passes its effective β,
+            :func:`~hcvstr.ventral_striatum.effective_beta`); default ``params.beta``.
+        gate : bool, default=True
+            Whether certainty may stop the sweep (``vte-dyna-q``; False: ``vte-no-certainty``).
+        vstr_on : bool, default=True
+            Whether the ventral striatum computes certainty (False: a lesion).
+        valid_now : ndarray of bool, shape (8,), optional
+            The actions choosable now (default: those of the static maze).
+        rng : numpy.random.Generator, optional
+            Breaks ties (and draws successors with ``sweep_successor = "sample"``).
+        **changes
+            :class:`~hcvstr.params.AgentParams` fields that override ``params``'s, e.g.
+            ``max_depth=3, sweep_value="q-sum"``.
 
         Returns
         -------
         dict
             ``sums`` (8,), ``branch`` (8, max_depth) states, ``depth``, ``cert_first``, ``cert``.
         """
+        p = AgentParams() if params is None else params
+        if changes:
+            p = dataclasses.replace(p, **changes)
+        beta = p.beta if beta is None else float(beta)
         rng = np.random.default_rng(0) if rng is None else rng
         w = self.world
         if valid_now is None:
             valid_now = w.choosable[s].copy()
+        st = sweep_settings(p, beta=beta, gate=gate, vstr_on=vstr_on)
         sums = np.zeros(8)
-        branch = np.full((8, max(max_depth, 1)), -1, dtype=np.int64)
-        mode = SUCCESSOR_SAMPLE if successor == "sample" else SUCCESSOR_MOST_PROBABLE
-        st = Settings(rule=0, sweeping=True, gate=bool(gate), vstr_on=bool(vstr_on),
-                      learn_q=True, mode=int(mode), absorbing=branch_end == "absorbing",
-                      lookahead=value == "lookahead", max_depth=int(max(max_depth, 1)),
-                      alpha=0.0, gamma=0.0, depth_gamma=float(depth_gamma), beta=float(beta),
-                      sweep_cert_thr=float(sweep_cert_thr), n_plan=0, plan_per_step=False,
-                      plan_per_episode=False, plan_after_goal=False,
-                      cert_form=CERT_ENTROPY if certainty_form == "entropy" else CERT_MARGIN,
-                      beta_td=False, scale_rate=0.0, scale_floor=0.0,
-                      terminal_model=terminal == "model", volatile=bool(volatility_tau),
-                      vol_tau=float(volatility_tau or 0.0), full_backup=False, replay_alpha=0.0,
-                      read_sweep=True, certain_greedy=True, vte_sweep=False)
+        branch = np.full((8, st.max_depth), -1, dtype=np.int64)
         depth, c1, c = sweep(s, np.asarray(valid_now, dtype=np.bool_), V, w.succ, self.counts,
                              self.total, self.best_slot, self.multi, self.done, self.r_hat,
                              self.reward, self.last_seen, self.vol, st, float(beta), rng, sums,
@@ -861,3 +881,26 @@ class Hippocampus:
         return dict(sums=sums, branch=branch, depth=int(depth), cert_first=float(c1),
                     cert=float(c))
 
+
+
+def sweep_settings(params: AgentParams, *, beta: float, gate: bool, vstr_on: bool) -> Settings:
+    """The :class:`~hcvstr.params.Settings` a lone sweep reads, from a rat's parameters.
+
+    The fields the sweep reads are those :meth:`hcvstr.rat.Rat._settings` gives a sweeping rat
+    with the same parameters (``tests/test_readers.py`` checks it); the others are neutral.
+    """
+    p = params
+    return Settings(rule=0, sweeping=True, gate=bool(gate), vstr_on=bool(vstr_on), learn_q=True,
+                    mode=SUCCESSOR_SAMPLE if p.sweep_successor == "sample"
+                    else SUCCESSOR_MOST_PROBABLE,
+                    absorbing=p.sweep_branch_end == "absorbing",
+                    lookahead=p.sweep_value == "lookahead", max_depth=int(max(1, p.max_depth)),
+                    alpha=0.0, gamma=0.0, depth_gamma=float(p.depth_gamma), beta=float(beta),
+                    sweep_cert_thr=float(p.sweep_cert_thr), n_plan=0, plan_per_step=False,
+                    plan_per_episode=False, plan_after_goal=False,
+                    cert_form=CERT_ENTROPY if p.certainty_form == "entropy" else CERT_MARGIN,
+                    beta_td=False, scale_rate=0.0, scale_floor=0.0,
+                    terminal_model=p.sweep_terminal == "model",
+                    volatile=float(p.volatility_tau) > 0.0, vol_tau=float(p.volatility_tau),
+                    full_backup=False, replay_alpha=0.0, read_sweep=True, certain_greedy=True,
+                    vte_sweep=False)

@@ -25,6 +25,11 @@ from typing import Any, NamedTuple, TypeVar
 
 __all__ = [
     "ConfigError",
+    "HcvstrWarning",
+    "UnreadParameterWarning",
+    "AREAS",
+    "READ_BY",
+    "REMOVED",
     "AgentParams",
     "RewardParams",
     "Settings",
@@ -42,20 +47,76 @@ class ConfigError(ValueError):
     """
 
 
+class HcvstrWarning(UserWarning):
+    """Base class of every warning hcvstr issues (filter them all with this class)."""
+
+
+class UnreadParameterWarning(HcvstrWarning):
+    """A parameter was set where the chosen preset never reads it, so it has no effect.
+
+    The message names the parameter, its value, the preset and the presets that do read it
+    (:func:`hcvstr.readers.unread`). ``hcvstr run --strict`` and ``hcvstr validate --strict``
+    make it an error; from Python, ``warnings.simplefilter("error", UnreadParameterWarning)``.
+    """
+
+
 def did_you_mean(word: str, candidates) -> str:
     """Return ``" (did you mean 'x'?)"`` for the closest candidate, or an empty string."""
     close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _p(default, *, symbol: str, units: str, doc: str, example: str, check: str, **kw):
-    """Declare one parameter: default plus the metadata used for docs and validation.
+#: The brain areas (and the world) that read parameters, in the order ``docs/model.md`` lists
+#: them: the ``area`` entry of every parameter's metadata.
+AREAS: dict[str, str] = {
+    "hippocampus": "the map: the transition model, its forward sweeps and its replays",
+    "ventral striatum": "the critic: the certainty of a decision, the stop rule and VTE",
+    "dorsal striatum": "the habit values Q, their updates and the ε-greedy choice",
+    "world": "the maze's rewards and episode length ([maze], or a [[phases]] override)",
+}
+
+#: Which presets read a parameter: the ``read_by`` entry of every parameter's metadata, one of
+#: these mechanisms. :func:`hcvstr.readers.reads` maps a mechanism to the presets that have it
+#: (from the fields of :class:`hcvstr.rat.Preset`), and ``tests/test_readers.py`` checks the
+#: mapping against the model's behaviour: a parameter changed where it is not read leaves a run
+#: bit-identical, and one changed where it is read changes it.
+READ_BY: dict[str, str] = {
+    "every": "every preset",
+    "model": "the presets that read the hippocampal model (a sweep, replay or the model-based "
+             "backup); the others only with a dorsal_striatum lesion (their decisions then read "
+             "the model's r̂)",
+    "model-news": "the presets that sweep or replay (they read the model's reward beliefs)",
+    "replay": "the presets that replay (Dyna)",
+    "sweep": "the presets that sweep",
+    "sweep-vstr-lesion": "the presets that sweep, with a ventral_striatum lesion",
+    "gate": "the presets whose certainty gates the sweep",
+    "bonus": "the presets with Dyna-Q+'s exploration bonus",
+}
+
+#: Parameters that no longer exist, with the reason: a protocol or mapping that sets one gets
+#: this message (:func:`from_mapping`, :mod:`hcvstr.protocol`) instead of "unknown parameter".
+REMOVED: dict[str, str] = {
+    "place_field_sigma": "removed: the width of the place fields changed no run "
+                         "(only the readout Hippocampus.activity used it, which keeps its own "
+                         "place_field_sigma); delete the key, no result depended on it",
+}
+
+
+def _p(default, *, symbol: str, units: str, doc: str, example: str, check: str, area: str,
+       read_by: str = "every", note: str = "", **kw):
+    """Declare one parameter: default plus the metadata used for docs, validation and warnings.
 
     ``check`` is a small spec string: ``"float"``, ``"float>0"``, ``"float<0"``,
     ``"float[0,1]"``, ``"float(0,1)"``, ``"float>=0"``, ``"int>=0"``, ``"int>0"``, ``"choice:a|b"``,
-    ``"float>0|none"``.
+    ``"float>0|none"``. ``area`` (a key of :data:`AREAS`) is the brain area that reads the
+    parameter, ``read_by`` (a key of :data:`READ_BY`) which presets read it, ``read_when``
+    (optional) the values of other parameters without which no preset reads it, ``note`` the
+    basis shown in ``docs/model.md`` (``"I"``: our interpretation of a gap in the paper).
     """
-    meta = dict(symbol=symbol, units=units, doc=doc, example=example, check=check, **kw)
+    if area not in AREAS or read_by not in READ_BY:
+        raise ValueError(f"unknown area {area!r} or read_by {read_by!r}")
+    meta = dict(symbol=symbol, units=units, doc=doc, example=example, check=check, area=area,
+                read_by=read_by, note=note, **kw)
     return field(default=default, metadata=meta)
 
 
@@ -97,8 +158,6 @@ class AgentParams:
         When replays happen; ``"auto"`` is the preset's own (per-step for textbook Dyna-Q,
         per-episode for the paper's model, as in its Algorithm 2 where the replay loop follows
         every episode); ``"after-goal"`` replays only after an episode that reached the goal.
-    place_field_sigma : float, default=1.0
-        Width (standard deviation, in cells) of each place cell's Gaussian field.
     certainty_form, beta_scale, td_scale_rate, td_scale_floor : see the fields
         The ventral striatum's certainty (issue 9, item 1).
     sweep_terminal, volatility_tau, replay_backup, replay_alpha : see the fields
@@ -122,112 +181,147 @@ class AgentParams:
         actions in planning.
     """
 
-    alpha: float = _p(0.1, symbol="α", units="1", check="float(0,1]", example="0.1",
+    alpha: float = _p(0.1, area="dorsal striatum",
+                      symbol="α", units="1", check="float(0,1]", example="0.1",
                       doc="learning rate of every TD update, real and replayed")
-    gamma: float = _p(0.97, symbol="γ", units="1", check="float[0,1)", example="0.97",
+    gamma: float = _p(0.97, area="dorsal striatum",
+                      symbol="γ", units="1", check="float[0,1)", example="0.97",
                       literal=0.9,
                       doc="discount factor of the value updates (0.97: every baseline learns "
                           "the obstacle mazes, moving obstacles included; 0.9 was the earlier "
                           "default)")
-    epsilon_start: float = _p(0.5, symbol="ε_0", units="1", check="float[0,1]", example="0.5",
+    epsilon_start: float = _p(0.5, area="dorsal striatum", note="I",
+                              symbol="ε_0", units="1", check="float[0,1]", example="0.5",
                               doc="exploration probability at the first episode")
-    epsilon_final: float = _p(0.01, symbol="ε_f", units="1", check="float[0,1]", example="0.01",
+    epsilon_final: float = _p(0.01, area="dorsal striatum", note="I",
+                              symbol="ε_f", units="1", check="float[0,1]", example="0.01",
                               doc="exploration probability approached at the last episode "
                                   "(ε_K; episode K−1 has ε_f + (ε_0 − ε_f)/K)")
-    beta: float = _p(0.5, symbol="β", units="1/Q", check="float>0", example="0.5",
+    beta: float = _p(0.5, area="ventral striatum", note="I",
+                     symbol="β", units="1/Q", check="float>0", example="0.5",
                      doc="inverse temperature of the ventral-striatal softmax (0.5: chosen by "
                          "the rerun tuning search; 1.0 was the earlier default)")
-    max_depth: int = _p(8, symbol="Max_depth", units="steps", check="int>=0", example="8",
+    max_depth: int = _p(8, area="hippocampus", read_by="sweep", note="I, Stoianov's value",
+                        symbol="Max_depth", units="steps", check="int>=0", example="8",
                         doc="deepest forward sweep (0: no sweep, ε-greedy on Q(s_t, ·))")
-    sweep_cert_thr: float = _p(0.2, symbol="SweepCertThr", units="1", check="float[0,1]",
+    sweep_cert_thr: float = _p(0.2, area="ventral striatum", note="I",
+                               symbol="SweepCertThr", units="1", check="float[0,1]",
                                example="0.2", doc="certainty p1 − p2 at which a sweep stops")
-    sweep_gamma: float | None = _p(None, symbol="γ_j = sweep_gamma^(j−1)", units="1",
+    sweep_gamma: float | None = _p(None, area="hippocampus", read_by="sweep", note="I",
+                                   symbol="γ_j = sweep_gamma^(j−1)", units="1",
                                    check="float[0,1]|none", example="0.9",
                                    doc="base of the depth discount of sweep branch sums; "
                                        "unset: same as gamma")
-    sweep_successor: str = _p("most-probable", symbol="ŝ = argmax P(s'|s,a)", units="",
+    sweep_successor: str = _p("most-probable", area="hippocampus", read_by="sweep", note="I",
+                              symbol="ŝ = argmax P(s'|s,a)", units="",
                               check="choice:most-probable|sample", example='"most-probable"',
                               doc="how a branch predicts its next state from the counts")
-    sweep_branch_end: str = _p("absorbing", symbol="", units="", check="choice:absorbing|stop",
+    sweep_branch_end: str = _p("absorbing", area="hippocampus", read_by="sweep", note="I",
+                               read_when={"sweep_value": "q-sum"},
+                               symbol="", units="", check="choice:absorbing|stop",
                                example='"absorbing"',
                                doc="a branch that ends (goal reached, or a state the model does "
                                    "not know) keeps adding its last step's value, or stops adding")
-    sweep_value: str = _p("lookahead", symbol="Q_i", units="", check="choice:q-sum|lookahead",
+    sweep_value: str = _p("lookahead", area="hippocampus", read_by="sweep", note="I",
+                          symbol="Q_i", units="", check="choice:q-sum|lookahead",
                           example='"lookahead"', literal="q-sum",
                           doc="branch value: the paper's sum of Q along the branch, or the "
                               "model's n-step return (predicted rewards plus the last Q)")
-    n_plan: int = _p(20, symbol="N_plan", units="replays/step", check="int>=0", example="20",
+    n_plan: int = _p(20, area="hippocampus", read_by="replay", note="I",
+                     symbol="N_plan", units="replays/step", check="int>=0", example="20",
                      doc="Dyna replays per real step of experience")
-    plan_cadence: str = _p("auto", symbol="", units="", example='"per-episode"',
+    plan_cadence: str = _p("auto", area="hippocampus", read_by="replay", note="I",
+                           symbol="", units="", example='"per-episode"',
                            check="choice:auto|per-step|per-episode|after-goal",
                            doc="replay after every step, after every episode (n_plan × its "
                                "steps), or only after an episode that reached the goal; auto: "
                                "the preset's own")
-    place_field_sigma: float = _p(1.0, symbol="σ_pf", units="cells", check="float>0",
-                                  example="1.0", doc="width of each place cell's Gaussian field")
-    certainty_form: str = _p("entropy", symbol="cert", units="1",
+    certainty_form: str = _p("entropy", area="ventral striatum", note="I", symbol="cert", units="1",
                              check="choice:margin|entropy", example='"entropy"', literal="margin",
                              doc="certainty of the softmax: p1 − p2 (the paper's, 0 at any tie), "
                                  "or 1 − H(p)/log n (tie-robust)")
-    beta_scale: str = _p("td", symbol="β_eff", units="", check="choice:fixed|td",
+    beta_scale: str = _p("td", area="ventral striatum", note="I",
+                         symbol="β_eff", units="", check="choice:fixed|td",
                          example='"td"', literal="fixed",
                          doc="β as given (the paper's, in 1/units of Q), or β / max(ū, κ·ρ̄) "
                              "with ū the running mean |TD error| and ρ̄ the running mean |r| "
                              "(scale-free: invariant to the units of reward)")
-    td_scale_rate: float = _p(0.05, symbol="η", units="1/step", check="float(0,1]",
+    td_scale_rate: float = _p(0.05, area="ventral striatum",
+                              symbol="η", units="1/step", check="float(0,1]",
                               example="0.05",
                               doc="rate of the running means ū (|δ|), ρ̄ (|r|) over real steps and "
                                   "m̄_T (terminal rewards) over trial ends")
-    td_scale_floor: float = _p(0.01, symbol="κ", units="1", check="float>0", example="0.01",
+    td_scale_floor: float = _p(0.01, area="ventral striatum", read_when={"beta_scale": "td"},
+                               symbol="κ", units="1", check="float>0", example="0.01",
                                doc="floor of ū relative to the reward scale: ū ≥ κ·ρ̄ (keeps β_eff "
                                    "finite once values converge)")
-    sweep_terminal: str = _p("model", symbol="", units="", check="choice:cached|model",
+    sweep_terminal: str = _p("model", area="hippocampus", read_by="sweep", note="I",
+                             symbol="", units="", check="choice:cached|model",
                              example='"model"', literal="cached",
                              doc="value of a sweep step the model predicts to end the trial: the "
                                  "cached Q (literal), or the model's reward belief there")
-    volatility_tau: float = _p(100.0, symbol="τ_vol", units="steps", check="float>=0",
+    volatility_tau: float = _p(100.0, area="hippocampus", read_by="model-news",
+                               symbol="τ_vol", units="steps", check="float>=0",
                                example="100.0", literal=0.0,
                                doc="reward beliefs at terminal sites regress toward the running "
                                    "mean terminal reward m̄_T with the time since last sampled, "
                                    "time constant τ; 0: off (literal)")
-    model_memory: int = _p(0, symbol="M", units="outcomes", check="int>=0", example="4",
+    model_memory: int = _p(0, area="hippocampus", read_by="model",
+                           symbol="M", units="outcomes", check="int>=0", example="4",
                            literal=0,
-                           doc="the transition model's memory: N(s, a) is kept at most M, the "
-                               "oldest-held outcomes forgotten first (a changed wall is believed "
+                           doc="the transition model's memory: N(s, a) is kept at most M by "
+                               "forgetting a count of the most frequent other outcome "
+                               "(hippocampus.forget; a changed wall is believed "
                                "after about M/2 bumps; 1: the last outcome, tabular Dyna-Q's "
                                "model); 0: unbounded counts (literal), which a well-trained rat "
                                "needs as many bumps to overturn as it had passages")
-    replay_backup: str = _p("full", symbol="", units="", check="choice:sample|full",
+    replay_backup: str = _p("full", area="hippocampus", read_by="replay",
+                            symbol="", units="", check="choice:sample|full",
                             example='"full"', literal="sample",
                             doc="replay re-lives one outcome drawn from the counts (literal), or "
-                                "backs up the full model expectation Σ_k P(k|s,a)[r_k + γ max Q]")
-    replay_alpha: float | None = _p(1.0, symbol="α_r", units="1", check="float(0,1]|none",
+                                "backs up the full model expectation Σ_k P(k|s,a)[r_k + γ max Q]; "
+                                "with α_r = 1 only the full backup is value iteration where "
+                                "outcomes vary (moving obstacles: one drawn outcome at α_r = 1 "
+                                "overwrites Q with that sample, and in huang2024_dynamic "
+                                "vte-no-certainty then reached the goal in 19 % of its last 100 "
+                                "episodes against 100 % with full backups); in a static maze the "
+                                "two are identical")
+    replay_alpha: float | None = _p(1.0, area="hippocampus", read_by="replay",
+                                    symbol="α_r", units="1", check="float(0,1]|none",
                                     example="1.0", literal=None,
                                     doc="learning rate of replayed updates (1: each replay "
-                                        "writes the model's backup, value iteration on the "
-                                        "learned map); unset: alpha")
-    certain_choice: str = _p("epsilon-greedy", symbol="", units="",
+                                        "writes the model's backup outright, value iteration on "
+                                        "the learned map, so the map's news, an emptied arm, "
+                                        "reaches the habit values within one replay pass); "
+                                        "unset: alpha")
+    certain_choice: str = _p("epsilon-greedy", area="ventral striatum", read_by="gate", note="I",
+                             symbol="", units="",
                              check="choice:greedy|epsilon-greedy",
                              example='"epsilon-greedy"', literal="greedy",
                              doc="action once the sweep is certain: the best branch (Algorithm 1), "
                                  "or ε-greedy on the branches as when uncertain (exploration "
                                  "survives certainty, so a rat sure of an empty arm still "
                                  "samples the others)")
-    vstr_lesion: str = _p("evaluation", symbol="", units="",
+    vstr_lesion: str = _p("evaluation", area="ventral striatum", read_by="sweep-vstr-lesion",
+                          note="I",
+                          symbol="", units="",
                           check="choice:stop-rule|evaluation", example='"evaluation"',
                           literal="stop-rule",
                           doc="what a ventral-striatum lesion removes: the sweep's stop rule "
                               "only, or also the evaluation of the sweep (decisions fall back "
                               "to the habit values Q(s_t, ·))")
-    vte_measure: str = _p("certainty", symbol="", units="", check="choice:certainty|sweep",
+    vte_measure: str = _p("certainty", area="ventral striatum",
+                          symbol="", units="", check="choice:certainty|sweep",
                           example='"sweep"', literal="certainty",
                           doc="a decision is VTE when its depth-1 certainty is below "
                               "SweepCertThr (any agent), or only when it also swept beyond "
                               "depth 1 (needs a hippocampal model)")
-    kappa: float = _p(0.001, symbol="κ", units="reward/√step", check="float>=0", example="0.001",
+    kappa: float = _p(0.001, area="hippocampus", read_by="bonus",
+                      symbol="κ", units="reward/√step", check="float>=0", example="0.001",
                       doc="Dyna-Q+'s exploration bonus (preset dyna-q-plus only): a replayed "
                           "(s, a) gains κ·√τ, τ the real steps since it was last tried "
-                          "(0.001: Sutton & Barto's 1e-4 at R_goal = 1, scaled to R_goal = 10)")
+                          "(0.001: Sutton & Barto's 1e-4 at R_goal = 1, scaled to R_goal = 10; "
+                          "not the κ of td_scale_floor)")
 
     @classmethod
     def paper_literal(cls, **changes: Any) -> AgentParams:
@@ -259,30 +353,38 @@ class RewardParams:
     paper's size at γ = 0.9; see ``docs/reproduction.md``).
     """
 
-    r_goal: float = _p(10.0, symbol="R_goal", units="reward", check="float", example="10.0",
+    r_goal: float = _p(10.0, area="world", note="I value",
+                       symbol="R_goal", units="reward", check="float", example="10.0",
                        doc="reward on entering the rewarded place (ends the episode)")
-    r_obs: float = _p(-1.0, symbol="R_obs", units="reward", check="float", example="-1.0",
+    r_obs: float = _p(-1.0, area="world", note="I value",
+                      symbol="R_obs", units="reward", check="float", example="-1.0",
                       doc="reward of a collision with a wall or obstacle (the robot stays)")
-    r_0: float = _p(-0.1, symbol="R_0", units="reward", check="float", example="-0.1",
+    r_0: float = _p(-0.1, area="world", note="I value",
+                    symbol="R_0", units="reward", check="float", example="-0.1",
                     doc="base reward of every other step (negative: every step costs)")
-    lam: float = _p(0.08, symbol="λ", units="reward", check="float", example="0.08",
+    lam: float = _p(0.08, area="world", note="I value",
+                    symbol="λ", units="reward", check="float", example="0.08",
                     doc="amplitude of the Gaussian goal-distance term")
-    sigma: float | None = _p(None, symbol="σ", units="cells", check="float>0|none",
+    sigma: float | None = _p(None, area="world", note="I",
+                             symbol="σ", units="cells", check="float>0|none",
                              example="10.0",
                              doc="width of the Gaussian goal-distance term; unset: a third "
                                  "of the maze's larger side")
-    reward_form: str = _p("potential", symbol="", units="", check="choice:gaussian|potential",
+    reward_form: str = _p("potential", area="world", note="I, tuned",
+                          symbol="", units="", check="choice:gaussian|potential",
                           example='"potential"',
                           doc="potential-based shaping of the Gaussian term (default), or the "
                               "paper's Gaussian term added to each step")
-    shaping_gamma: float | None = _p(None, symbol="γ_Φ", units="1", check="float[0,1]|none",
+    shaping_gamma: float | None = _p(None, area="world",
+                                     symbol="γ_Φ", units="1", check="float[0,1]|none",
                                      example="0.9",
                                      doc="γ of the potential-based form; unset: the agent's gamma "
                                          "(the only policy-neutral choice)")
-    r_wrong: float = _p(0.0, symbol="R_wrong", units="reward", check="float", example="0.0",
+    r_wrong: float = _p(0.0, area="world",
+                        symbol="R_wrong", units="reward", check="float", example="0.0",
                         doc="reward on entering a non-rewarded place that ends a single-choice "
                             "trial")
-    max_steps: int = _p(500, symbol="", units="steps", check="int>0", example="500",
+    max_steps: int = _p(500, area="world", symbol="", units="steps", check="int>0", example="500",
                         doc="steps after which an episode is cut off")
 
     def shaping_gamma_for(self, gamma: float) -> float:
@@ -424,6 +526,8 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | None, *, source: str 
     values = dict(values or {})
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in values:
+        if key not in fields and cls is AgentParams and key in REMOVED:
+            raise ConfigError(f"{source}: {prefix}{key}: {REMOVED[key]}")
         if key not in fields:
             msg = (f"{source}: {prefix}{key}: unknown parameter{did_you_mean(key, fields)}; "
                    f"valid: {', '.join(fields)}")

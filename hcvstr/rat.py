@@ -43,6 +43,7 @@ striatum keeps its Q values, an intact hippocampus its model.
 from __future__ import annotations
 
 # basic
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -81,7 +82,16 @@ from .hippocampus import (
     sweep_scratch,
     volatility_update,
 )
-from .params import AgentParams, ConfigError, RewardParams, Settings, did_you_mean, from_mapping
+from .params import (
+    AgentParams,
+    ConfigError,
+    RewardParams,
+    Settings,
+    UnreadParameterWarning,
+    did_you_mean,
+    from_mapping,
+)
+from .readers import unread, unread_message
 from .ventral_striatum import (
     CERT_ENTROPY,
     CERT_MARGIN,
@@ -655,6 +665,11 @@ class Rat:
     lesion_active : bool, default=True
         Whether the lesion acts from the first episode. False: the silenced place cells are drawn
         now (the same draw), and the lesion begins at :meth:`activate_lesion`.
+    warn_unread : bool, default=True
+        Warn (:class:`~hcvstr.params.UnreadParameterWarning`) for every parameter set in
+        ``params`` (a key of a mapping, or a field of an ``AgentParams`` that differs from its
+        default) that ``algorithm`` never reads (:mod:`hcvstr.readers`). A protocol's subjects
+        are built with False: :mod:`hcvstr.protocol` has checked the keys as written.
 
     Attributes
     ----------
@@ -677,14 +692,19 @@ class Rat:
     def __init__(self, world: GridWorld, algorithm: str = "vte-dyna-q",
                  params: AgentParams | Mapping | None = None,
                  lesion: Lesion | Mapping | None = None, *,
-                 rng: np.random.Generator, lesion_active: bool = True):
+                 rng: np.random.Generator, lesion_active: bool = True, warn_unread: bool = True):
         if algorithm not in PRESETS:
             raise ConfigError(f"algorithm: unknown {algorithm!r}{did_you_mean(algorithm, PRESETS)};"
                               f" expected one of {', '.join(PRESETS)}")
         if not isinstance(rng, np.random.Generator):
             raise TypeError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(0)")
+        given = params
         if params is None or isinstance(params, Mapping):
             params = from_mapping(AgentParams, params)
+        if warn_unread and given is not None:
+            for name in unread(PRESETS[algorithm], given):
+                warnings.warn(UnreadParameterWarning(unread_message(
+                    name, getattr(params, name), algorithm, PRESETS, params)), stacklevel=2)
         self.world = world
         self.preset = PRESETS[algorithm]
         self.params: AgentParams = params
@@ -696,8 +716,7 @@ class Rat:
             silenced[rng.permutation(world.n_cells)[:n_silenced]] = True
         self._silenced = silenced
         self.lesion_active = bool(lesion_active)
-        self.hippocampus = Hippocampus(world, place_field_sigma=params.place_field_sigma,
-                                       silenced=silenced if self.lesion_active else None,
+        self.hippocampus = Hippocampus(world, silenced=silenced if self.lesion_active else None,
                                        model_memory=params.model_memory)
         self.Q = initial_values(world.choosable)
         self.scale = np.zeros(2)          # the ventral striatum's running scales ū, ρ̄

@@ -112,7 +112,7 @@ def run_subject(protocol: Protocol, group: int, subject_in_group: int, *,
     world = protocol.world()
     lesion_phase = spec.lesion_phase(protocol.phases)
     rat = Rat(world, spec.algorithm, spec.params, spec.lesion, rng=rng,
-              lesion_active=lesion_phase == 0)
+              lesion_active=lesion_phase == 0, warn_unread=False)   # checked by the protocol
     p = spec.params
     n_total = protocol.n_episodes
     epsilons = [epsilon_at(k, n_total, p.epsilon_start, p.epsilon_final) for k in range(n_total)]

@@ -142,14 +142,17 @@ def test_lookahead_values_a_terminal_step_by_the_model():
     V[s2, east] = -np.inf                                         # only west is a branch
     valid = np.zeros(8, bool)
     valid[west] = True
-    kw = dict(max_depth=2, depth_gamma=0.5, beta=1.0, sweep_cert_thr=1.0, gate=False,
-              valid_now=valid, value="lookahead")
+    kw = dict(max_depth=2, sweep_gamma=0.5, beta=1.0, sweep_cert_thr=1.0, gate=False,
+              valid_now=valid, sweep_value="lookahead")
     # depth 1 from s1: the branch steps into A
-    assert hc.sweep(s1, V, **kw, terminal="cached")["sums"][west] == 5.0
-    assert hc.sweep(s1, V, **kw, terminal="model")["sums"][west] == 0.0
+    literal = AgentParams(certainty_form="margin", volatility_tau=0.0)
+    assert hc.sweep(s1, V, literal, **kw, sweep_terminal="cached")["sums"][west] == 5.0
+    assert hc.sweep(s1, V, literal, **kw, sweep_terminal="model")["sums"][west] == 0.0
     # depth 2 from s2: r̂(s2, W) + γ·(the terminal step's value)
-    assert hc.sweep(s2, V, **kw, terminal="cached")["sums"][west] == pytest.approx(-0.1 + 2.5)
-    assert hc.sweep(s2, V, **kw, terminal="model")["sums"][west] == pytest.approx(-0.1)
+    assert hc.sweep(s2, V, literal, **kw, sweep_terminal="cached")["sums"][west] == \
+        pytest.approx(-0.1 + 2.5)
+    assert hc.sweep(s2, V, literal, **kw, sweep_terminal="model")["sums"][west] == \
+        pytest.approx(-0.1)
 
 
 # -- item 3: shaping follows gamma ---------------------------------------------------------------

@@ -23,7 +23,7 @@ FLOORS = (
     ("params", "protocols"),
     ("worlds", "_pipeline"),
     ("dorsal_striatum", "ventral_striatum"),
-    ("hippocampus",),
+    ("hippocampus", "readers"),
     ("habit_loop",),
     ("rat",),
     ("hcvstr", "protocol", "gym"),

@@ -20,6 +20,7 @@ from hcvstr.dorsal_striatum import (
     td_update,
 )
 from hcvstr.hippocampus import Hippocampus, expected_max_next
+from hcvstr.params import AgentParams
 from hcvstr.ventral_striatum import CERT_MARGIN, certainty, softmax, sweep_should_stop
 from hcvstr.worlds import ACTIONS
 
@@ -36,6 +37,12 @@ TEE = """
 
 
 # -- ventral striatum -----------------------------------------------------------------------------
+
+#: The sweep these hand computations were written for: Algorithm 1's sum of Q along a branch,
+#: the margin certainty p1 − p2 and cached values at terminal steps (the paper's reading; the
+#: defaults are the rat's, AgentParams()).
+LITERAL = AgentParams(sweep_value="q-sum", certainty_form="margin", sweep_terminal="cached",
+                      volatility_tau=0.0)
 
 def test_certainty_is_p1_minus_p2():
     v = np.array([1.0, 0.0, 0, 0, 0, 0, 0, 0])
@@ -196,7 +203,8 @@ def _tee_with_model():
 
 def test_sweep_stops_at_depth_one_when_certain():
     w, hc, Q, c = _tee_with_model()
-    out = hc.sweep(c[4], Q, max_depth=8, depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.2)
+    out = hc.sweep(c[4], Q, LITERAL, max_depth=8, sweep_gamma=0.5, beta=1.0,
+                   sweep_cert_thr=0.2)
     e = math.exp
     cert = (1 - e(-2)) / (1 + e(-2) + e(-2.5) + e(-3))
     assert out["depth"] == 1
@@ -207,7 +215,8 @@ def test_sweep_stops_at_depth_one_when_certain():
 def test_sweep_to_depth_three_by_hand():
     """Depth j adds γ^(j−1)·max_{a ≠ reverse} Q(s_i^(j−1), a) along each branch."""
     w, hc, Q, c = _tee_with_model()
-    out = hc.sweep(c[4], Q, max_depth=3, depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99)
+    out = hc.sweep(c[4], Q, LITERAL, max_depth=3, sweep_gamma=0.5, beta=1.0,
+                   sweep_cert_thr=0.99)
     # N: c4 -N-> c3 (+0.5·Q[c3,N]=1) -N-> c1 (+0.25·Q[c1,W]=1.25) -W-> A (terminal)
     # E: collides (stays c4); not reversing (W): N (+0.5·1) -> c3; then N (+0.25·2) -> c1
     # S: stays c4; excluding N: E (+0.5·−1) stays c4; excluding W: N (+0.25·1) -> c3
@@ -228,12 +237,12 @@ def test_sweep_to_depth_three_by_hand():
 def test_absorbing_terminal_branch_keeps_its_value_and_wins():
     """Beyond the goal a branch adds its last step's value again; "stop" adds nothing."""
     w, hc, Q, c = _tee_with_model()
-    kw = dict(max_depth=4, depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99)
-    out = hc.sweep(c[4], Q, **kw)
+    kw = dict(max_depth=4, sweep_gamma=0.5, beta=1.0, sweep_cert_thr=0.99)
+    out = hc.sweep(c[4], Q, LITERAL, **kw)
     assert out["sums"][N] == pytest.approx(3.25 + 0.125 * 5.0)
     assert out["sums"][E] == pytest.approx(0.0 + 0.125 * 5.0)   # E reaches c1 then goes W
     assert out["branch"][N][3] == c[0]                           # stays in A
-    stop = hc.sweep(c[4], Q, branch_end="stop", **kw)
+    stop = hc.sweep(c[4], Q, LITERAL, sweep_branch_end="stop", **kw)
     assert stop["sums"][N] == pytest.approx(3.25)
 
 
@@ -254,17 +263,18 @@ def test_branch_through_the_goal_beats_a_detour_that_keeps_adding():
     Q[s[2], E] = 10.0
     Q[s[1], E] = 9.0
     Q[s[1], W] = 4.5                 # bumping the wall looks good and keeps growing
-    kw = dict(max_depth=6, depth_gamma=0.9, beta=1.0, sweep_cert_thr=0.99, gate=False)
-    good = hc.sweep(s[1], Q, **kw)
+    kw = dict(max_depth=6, sweep_gamma=0.9, beta=1.0, sweep_cert_thr=0.99, gate=False)
+    good = hc.sweep(s[1], Q, LITERAL, **kw)
     assert np.argmax(good["sums"]) == E
-    bad = hc.sweep(s[1], Q, branch_end="stop", **kw)
+    bad = hc.sweep(s[1], Q, LITERAL, sweep_branch_end="stop", **kw)
     assert np.argmax(bad["sums"]) != E
 
 
 def test_untried_branch_stops_growing():
     w, hc, Q, c = _tee_with_model()
     hc2 = Hippocampus(w)                                         # a model that knows nothing
-    out = hc2.sweep(c[4], Q, max_depth=8, depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99)
+    out = hc2.sweep(c[4], Q, LITERAL, max_depth=8, sweep_gamma=0.5, beta=1.0,
+                    sweep_cert_thr=0.99)
     assert out["depth"] == 1
     assert np.all(out["branch"] == -1)
 
@@ -272,12 +282,12 @@ def test_untried_branch_stops_growing():
 def test_lookahead_branch_value_is_the_models_n_step_return():
     """sweep_value = "lookahead": Σ_j γ^(j−1)·r̂ along the branch + γ^(d−1)·Q at its last step."""
     w, hc, Q, c = _tee_with_model()          # rewards 0 except entering A (10)
-    kw = dict(depth_gamma=0.5, beta=1.0, sweep_cert_thr=0.99, value="lookahead")
-    out = hc.sweep(c[4], Q, max_depth=3, **kw)
+    kw = dict(sweep_gamma=0.5, beta=1.0, sweep_cert_thr=0.99, sweep_value="lookahead")
+    out = hc.sweep(c[4], Q, LITERAL, max_depth=3, **kw)
     expected = {N: 0 + 0.25 * 5.0, E: 0.25 * 2.0, S: 0.25 * 1.0, W: 0.25 * 2.0}
     for a, v in expected.items():
         assert out["sums"][a] == pytest.approx(v), ACTIONS[a]
-    deeper = hc.sweep(c[4], Q, max_depth=4, **kw)
+    deeper = hc.sweep(c[4], Q, LITERAL, max_depth=4, **kw)
     assert deeper["sums"][N] == pytest.approx(1.25)          # ended in A: keeps its value
     assert deeper["sums"][E] == pytest.approx(0.125 * 5.0)
 
