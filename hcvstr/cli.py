@@ -3,16 +3,18 @@
 ::
 
     hcvstr run PROTOCOL [-o OUT.nc] [--subjects N] [--episodes-scale F] [--seed N]
-                        [--jobs N] [--scheduler ADDRESS|local] [--force] [--quiet]
-    hcvstr validate PROTOCOL
+                        [--jobs N] [--scheduler ADDRESS|local] [--force] [--quiet] [--strict]
+    hcvstr validate PROTOCOL [--strict]
     hcvstr list
+    hcvstr params [PRESET] [--markdown]
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
     hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR] [--jobs N] [--quick] [--force]
 
 ``PROTOCOL`` is a path or the name of a shipped protocol (``hcvstr list``). Bad input of any kind
 prints one line on stderr naming the file or option, the key and what was expected, and exits
-with status 2 without writing anything.
+with status 2 without writing anything. A parameter that the chosen preset never reads is a
+one-line warning (an error with ``--strict``).
 """
 
 from __future__ import annotations
@@ -65,6 +67,28 @@ def _scale(text: str) -> float:
     return value
 
 
+_STRICT_HELP = ("make a parameter that the chosen preset never reads an error (exit 2), "
+                "not a warning")
+
+
+def _load(name: str, strict: bool):
+    """The protocol, its unread-parameter warnings printed on stderr, one line each."""
+    import warnings
+
+    from .params import UnreadParameterWarning
+    from .protocol import load_protocol
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnreadParameterWarning)
+        protocol = load_protocol(name, strict=strict)
+    for w in caught:
+        if issubclass(w.category, UnreadParameterWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return protocol
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="hcvstr", description="Rat maze experiments with the hippocampus–ventral "
                                             "striatum model of Huang, Zhang & Ruan (2024).")
@@ -87,11 +111,22 @@ def _parser() -> argparse.ArgumentParser:
                      help="Dask scheduler address, or 'local' for a LocalCluster")
     run.add_argument("--force", action="store_true", help="overwrite an existing output")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
+    run.add_argument("--strict", action="store_true", help=_STRICT_HELP)
 
     val = sub.add_parser("validate", help="check a protocol file and summarise it")
     val.add_argument("protocol", metavar="PROTOCOL")
+    val.add_argument("--strict", action="store_true", help=_STRICT_HELP)
 
     sub.add_parser("list", help="the shipped protocols, one line each")
+
+    par = sub.add_parser("params", help="every parameter: its value and whether a preset reads it",
+                         description="The parameters of the agent presets, grouped by the brain "
+                                     "area that reads them, with their defaults and whether "
+                                     "PRESET reads each (see docs/model.md, Parameters).")
+    par.add_argument("preset", metavar="PRESET", nargs="?",
+                     help="an agent preset (e.g. sarsa); without it, every parameter's readers")
+    par.add_argument("--markdown", action="store_true",
+                     help="print the parameter section of docs/model.md, as generated")
 
     info = sub.add_parser("info", help="summarise a result dataset")
     info.add_argument("result", metavar="RESULT.nc", type=Path)
@@ -172,12 +207,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .cohort import COMPILING, compiled_code_is_cold, exit_at_next_interrupt, run_cohort
-    from .protocol import load_protocol, resolve_protocol
+    from .protocol import resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
         raise ConfigError("--jobs: applies to local processes or --scheduler local, not to a "
                           f"remote scheduler ({args.scheduler}); drop one of them")
-    protocol = load_protocol(args.protocol).shortened(
+    protocol = _load(args.protocol, args.strict).shortened(
         subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
     out = args.output or Path("results") / f"{resolve_protocol(args.protocol).stem}.nc"
     if not args.quiet and compiled_code_is_cold():
@@ -195,9 +230,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from .protocol import load_protocol
-
-    p = load_protocol(args.protocol)
+    p = _load(args.protocol, args.strict)
     phases = ", ".join(f"{ph.name} {ph.episodes}" for ph in p.phases)
     groups = ", ".join(g.name for g in p.groups)
     world = p.world()
@@ -224,6 +257,40 @@ def _list(args: argparse.Namespace) -> int:
 
     for name in shipped_protocols():
         print(f"{name:34s} {load_protocol(name).description}")
+    return EXIT_OK
+
+
+def _params(args: argparse.Namespace) -> int:
+    from .rat import PRESETS
+    from .readers import parameter_docs, preset_parameters, readers_text
+
+    if args.markdown:
+        print(parameter_docs(PRESETS))
+        return EXIT_OK
+    if args.preset is None:
+        import dataclasses
+
+        from .params import AgentParams
+
+        for f in dataclasses.fields(AgentParams):
+            print(f"{f.name:18s} {f.metadata['area']:17s} read by "
+                  f"{readers_text(f.name, PRESETS)}")
+        return EXIT_OK
+    if args.preset not in PRESETS:
+        from .params import did_you_mean
+
+        raise ConfigError(f"hcvstr params: PRESET: expected one of {', '.join(PRESETS)}, got "
+                          f"{args.preset!r}{did_you_mean(args.preset, PRESETS)} "
+                          "(e.g. hcvstr params sarsa)")
+    print(f"{args.preset}: {PRESETS[args.preset].description}")
+    area = None
+    for row in preset_parameters(PRESETS[args.preset]):
+        if row["area"] != area:
+            area = row["area"]
+            print(f"{area}:")
+        read = "" if row["read"] == "yes" else f"  (not read{row['read'][2:]})" \
+            if row["read"].startswith("no") else f"  (read only {row['read']})"
+        print(f"  {row['name']:18s} = {row['value']}{read}")
     return EXIT_OK
 
 
@@ -333,5 +400,5 @@ def _json(path: Path) -> dict:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-_COMMANDS = {"run": _run, "validate": _validate, "list": _list, "info": _info,
+_COMMANDS = {"run": _run, "validate": _validate, "list": _list, "params": _params, "info": _info,
              "analyze": _analyze, "reproduce": _reproduce}

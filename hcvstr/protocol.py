@@ -26,6 +26,7 @@ import dataclasses
 import importlib.resources
 import math
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,8 +42,17 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 # hcvstr
-from .params import AgentParams, ConfigError, RewardParams, did_you_mean, from_mapping
+from .params import (
+    REMOVED,
+    AgentParams,
+    ConfigError,
+    RewardParams,
+    UnreadParameterWarning,
+    did_you_mean,
+    from_mapping,
+)
 from .rat import PRESETS, Lesion
+from .readers import readers_text, why_unread
 from .worlds import (
     MOVES,
     GridWorld,
@@ -75,14 +85,106 @@ _TABLES = ("protocol", "maze", "agent", "phases", "groups", "cohort", "record")
 _PROTOCOL_KEYS = ("name", "description", "references")
 _REWARD_KEYS = tuple(f.name for f in dataclasses.fields(RewardParams))
 _MAZE_KEYS = ("layout", "moves", "movers") + _REWARD_KEYS
-_AGENT_KEYS = ("algorithm",) + tuple(f.name for f in dataclasses.fields(AgentParams))
+_AGENT_FIELDS = {f.name: f for f in dataclasses.fields(AgentParams)}
+_AGENT_KEYS = ("algorithm",) + tuple(_AGENT_FIELDS)
 _PHASE_KEYS = ("name", "episodes", "goal", "goals", "switch", "cued_goals", "start",
                "trial_ends", "layout") + _REWARD_KEYS
 _SWITCH_KEYS = ("after_consecutive_correct", "every")
 _GROUP_KEYS = ("name", "agent", "lesion", "lesion_from", "rewards")
 _COHORT_KEYS = ("subjects", "seed")
 _RECORD_KEYS = ("episodes",)
+_MOVER_KEYS = ("size", "track", "speed")
+_LESION_KEYS = ("hippocampus", "ventral_striatum", "dorsal_striatum")
 TRIAL_ENDS = ("at-goal", "at-choice")
+
+
+def _examples() -> dict[str, dict[str, str]]:
+    """Every known key of every table, by table (as messages name it), with a correct line.
+
+    The source of the wrong-table hint: a key written in a table that does not take it, but
+    another does, is told where it belongs (``"moves is a [maze] key, not an [agent] key (e.g.
+    [maze] moves = 4)"``). ``tests/test_protocol_keys.py`` checks that every key of every
+    table is here.
+    """
+    agent = {"algorithm": '"vte-dyna-q"'}
+    agent |= {f.name: f.metadata["example"] for f in dataclasses.fields(AgentParams)}
+    rewards = {f.name: f.metadata["example"] for f in dataclasses.fields(RewardParams)}
+    layout = '"""\\n#####\\n#A.B#\\n##S##\\n#####\\n"""'
+    tables = {
+        "[protocol]": {"name": '"tmaze"', "description": '"goal A, then goal B"',
+                       "references": '["Huang, Zhang & Ruan 2024, Biomimetics 9:315"]'},
+        "[maze]": {"layout": layout, "moves": "4",
+                   "movers": "[{ size = [3, 3], track = [[4, 10], [14, 10]], speed = 0.5 }]",
+                   **rewards},
+        "[[maze.movers]]": {"size": "[3, 3]", "track": "[[4, 10], [14, 10]]", "speed": "0.5"},
+        "[agent]": agent,
+        "[[phases]]": {"name": '"goal-A"', "episodes": "50", "goal": '"A"', "goals": '["A", "B"]',
+                       "switch": "{ after_consecutive_correct = 5 }",
+                       "cued_goals": '["A", "B"]', "start": '"S"', "trial_ends": '"at-choice"',
+                       "layout": layout, **rewards},
+        "[[groups]]": {"name": '"sham"', "agent": '{ algorithm = "sarsa" }',
+                       "lesion": "{ hippocampus = 1.0 }", "lesion_from": '"test"',
+                       "rewards": "{ explore = { r_goal = 0.0 } }"},
+        "[cohort]": {"subjects": "10", "seed": "2024"},
+        "[record]": {"episodes": "[0, -1]"},
+    }
+    return {table: {k: f"{table} {k} = {v}" for k, v in keys.items()}
+            for table, keys in tables.items()}
+
+
+#: Keys of the tables written inside another table's key, with the line that writes them.
+_NESTED = {
+    "a phase's switch": {"after_consecutive_correct":
+                         "[[phases]] switch = { after_consecutive_correct = 5 }",
+                         "every": "[[phases]] switch = { every = 20 }"},
+    "a group's lesion": {"hippocampus": "[[groups]] lesion = { hippocampus = 1.0 }",
+                         "ventral_striatum": "[[groups]] lesion = { ventral_striatum = true }",
+                         "dorsal_striatum": "[[groups]] lesion = { dorsal_striatum = true }"},
+}
+KEY_HOMES: dict[str, dict[str, str]] = {**_examples(), **_NESTED}
+
+
+def _a(label: str) -> str:
+    """``"a [maze] key"``, ``"an [agent] key"``, ``"a key of a group's lesion table"``."""
+    if not label.startswith("["):
+        return f"a key of {label} table"
+    return f"{'an' if label.strip('[')[0] in 'aeiou' else 'a'} {label} key"
+
+
+def _here(path: Key) -> str:
+    """The table ``path`` as the wrong-table hint names it (``"an [agent] key"``)."""
+    if not path:
+        return "a top-level key"
+    if len(path) == 1:
+        return _a(f"[{path[0]}]")
+    if len(path) == 2 and isinstance(path[1], int):
+        return _a(f"[[{path[0]}]]")
+    if path[:2] == ("maze", "movers"):
+        return _a("[[maze.movers]]")
+    return f"a key of {_dotted(path)}"
+
+
+def misplaced_hint(key: str, path: Key) -> str | None:
+    """Where ``key`` belongs, when the table at ``path`` does not take it but another does.
+
+    ``"moves is a [maze] key, not an [agent] key (e.g. [maze] moves = 4)"``; None for a key
+    no table takes. In a ``[[groups]]`` table an ``[agent]`` key, a lesion area and a reward
+    key are also shown as that group's own ``agent``, ``lesion`` or ``rewards`` entry.
+    """
+    homes = [label for label, keys in KEY_HOMES.items() if key in keys]
+    if not homes:
+        return None
+    examples = [KEY_HOMES[label][key] for label in homes]
+    if len(path) == 2 and path[0] == "groups":          # the group's own entry, too
+        value = examples[0].split(" = ", 1)[1]
+        if "[agent]" in homes:
+            examples.append(f"for this group alone agent = {{ {key} = {value} }}")
+        elif "[maze]" in homes:
+            examples.append(f"for this group alone rewards = {{ <phase> = {{ {key} = {value} }} }}")
+        elif "a group's lesion" in homes:
+            examples = [e.removeprefix("[[groups]] ") for e in examples]
+    return (f"{key} is {' or '.join(_a(h) for h in homes)}, not {_here(path)} "
+            f"(e.g. {', or '.join(examples)})")
 
 
 @dataclass(frozen=True)
@@ -358,8 +460,11 @@ def resolve_protocol(name_or_path: str | Path) -> Path:
     raise ConfigError(msg)
 
 
-def load_protocol(name_or_path: str | Path) -> Protocol:
+def load_protocol(name_or_path: str | Path, *, strict: bool = False) -> Protocol:
     """Read and validate a protocol file (a path or a shipped protocol's name).
+
+    ``strict``: an agent key that no preset using it reads is an error, not an
+    :class:`~hcvstr.params.UnreadParameterWarning` (see :func:`parse_protocol`).
 
     Raises
     ------
@@ -371,7 +476,7 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: cannot read the protocol ({err})") from None
-    return parse_protocol(text, source=str(path))
+    return parse_protocol(text, source=str(path), strict=strict)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -476,6 +581,11 @@ class _Checker:
             raise self.expect(path, "a table", data, example)
         for key in data:
             if key not in allowed:
+                if key in REMOVED and "alpha" in allowed:          # an [agent] table
+                    raise self.error(path + (key,), REMOVED[key])
+                hint = misplaced_hint(key, path)
+                if hint is not None:
+                    raise self.error(path + (key,), hint)
                 raise self.error(path + (key,), f"unknown key{did_you_mean(key, allowed)}; "
                                                 f"expected one of {', '.join(allowed)}")
         for key, key_example in (required or {}).items():
@@ -521,7 +631,8 @@ class _Checker:
 
 
 def parse_protocol(text: str, *, source: str = "protocol",
-                   overrides: Mapping[str, Mapping[str, Any]] | None = None) -> Protocol:
+                   overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                   strict: bool = False) -> Protocol:
     """Validate a protocol's TOML text.
 
     Parameters
@@ -533,6 +644,15 @@ def parse_protocol(text: str, *, source: str = "protocol",
     overrides : mapping of str to mapping, optional
         Values set over the file's, by table: ``{"agent": {"gamma": 0.95}, "maze": {...}}``
         (as if written at the end of that table; the tuning search varies values this way).
+    strict : bool, default=False
+        Make a parameter that the preset of every group using it never reads an error, not a
+        warning (``hcvstr run --strict``).
+
+    Warns
+    -----
+    UnreadParameterWarning
+        One per agent key that no preset using it reads (:mod:`hcvstr.readers`): the file,
+        line, key, preset and the presets that do read it, on one line.
 
     Raises
     ------
@@ -574,6 +694,7 @@ def parse_protocol(text: str, *, source: str = "protocol",
     maze_rewards = {k: v for k, v in data["maze"].items() if k in _REWARD_KEYS}
     phases, cues = _phases(ck, data["phases"], layout, _MazeSpec(maze_rewards, movers, moves))
     groups = _groups(ck, data["groups"], algorithm, agent_table, phases)
+    _unread(ck, agent_table, data["groups"], groups, strict=strict)
     cohort = data["cohort"]
     ck.table(cohort, ("cohort",), _COHORT_KEYS, "subjects = 10",
              required={"subjects": "subjects = 10", "seed": "seed = 2024"})
@@ -605,6 +726,8 @@ def _maze(ck: _Checker, maze: Mapping
     mover_example = "[[maze.movers]] size = [3, 3], track = [[4, 10], [14, 10]], speed = 0.5"
     if not isinstance(raw, list):
         raise ck.expect(("maze", "movers"), "an array of tables", raw, mover_example)
+    for i, m in enumerate(raw):
+        _misplaced_in(ck, m, ("maze", "movers", i), _MOVER_KEYS)
     movers = tuple(Mover.from_mapping(m, source=f"{ck.where(('maze', 'movers', i))}: "
                                                 f"maze.movers[{i}]")
                    for i, m in enumerate(raw))
@@ -627,6 +750,62 @@ class _MazeSpec:
     rewards: Mapping[str, Any]       # the [maze] table's reward keys as written
     movers: tuple[Mover, ...]
     moves: int
+
+
+def _misplaced_in(ck: _Checker, table: Any, path: Key, allowed: Sequence[str]) -> None:
+    """The wrong-table hint for a table whose other errors its own parser reports."""
+    if isinstance(table, Mapping):
+        for key in table:
+            hint = misplaced_hint(key, path) if key not in allowed else None
+            if hint is not None:
+                raise ck.error(path + (key,), hint)
+
+
+def _unread(ck: _Checker, agent: Mapping, raw_groups: Sequence[Mapping],
+            groups: Sequence[Group], *, strict: bool) -> None:
+    """Warn (or, ``strict``, raise) for every agent key that no preset using it reads.
+
+    A key of a group's ``agent`` table is checked against that group's preset; a key of
+    ``[agent]``, shared by the groups, against the presets of the groups that take it from
+    there (not overriding it): it is unread only when none of them reads it.
+    """
+    found = []
+    for key, value in agent.items():
+        users = [g for g, raw in zip(groups, raw_groups, strict=True)
+                 if key not in raw.get("agent", {})]
+        why = [why_unread(key, PRESETS[g.algorithm], g.algorithm, g.params) for g in users]
+        if users and all(why):
+            found.append((("agent", key), value, why))
+    for i, (g, raw) in enumerate(zip(groups, raw_groups, strict=True)):
+        for key, value in raw.get("agent", {}).items():
+            why = why_unread(key, PRESETS[g.algorithm], g.algorithm, g.params) \
+                if key != "algorithm" else None
+            if why:
+                found.append((("groups", i, "agent", key), value, [why]))
+    for path, value, why in found:
+        key = path[-1]
+        presets = [w.removeprefix("by preset ") for w in why if w.startswith("by preset ")]
+        phrases = [f"by preset{'s' if len(set(presets)) > 1 else ''} "
+                   f"{' and '.join(dict.fromkeys(presets))}"] if presets else []
+        phrases += list(dict.fromkeys(w for w in why if not w.startswith("by preset ")))
+        read_by = readers_text(key, PRESETS)
+        remedy = "choose a preset that reads it" if presets else \
+            "set " + " and ".join(f"{k} = {_fmt_toml(v)}" for k, v in
+                                  _AGENT_FIELDS[key].metadata["read_when"].items())
+        if strict:
+            raise ck.error(path, f"expected a parameter that is read, got {key} = "
+                                 f"{_fmt_toml(value)}, which is not read {' or '.join(phrases)} "
+                                 f"(read by {read_by}); remove the key or {remedy} (--strict)")
+        warnings.warn(UnreadParameterWarning(
+            f"{ck.where(path)}: {_dotted(path)}: not read {' or '.join(phrases)}, so {key} = "
+            f"{_fmt_toml(value)} has no effect (read by {read_by})"), stacklevel=4)
+
+
+def _fmt_toml(value: Any) -> str:
+    """A value as TOML writes it (``"q-sum"`` with double quotes, ``true``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return f'"{value}"' if isinstance(value, str) else repr(value)
 
 
 def _algorithm(ck: _Checker, value: Any, path: Key) -> str:
@@ -824,6 +1003,7 @@ def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping,
                                      path + ("agent", "algorithm"))
         _params(ck, override, path + ("agent",))
         params = from_mapping(AgentParams, {**agent, **override}, source=ck.source)
+        _misplaced_in(ck, table.get("lesion"), path + ("lesion",), _LESION_KEYS)
         lesion = Lesion.from_mapping(table.get("lesion"),
                                      source=f"{ck.where(path + ('lesion',))}: "
                                             f"{_dotted(path + ('lesion',))}")

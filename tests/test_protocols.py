@@ -11,7 +11,7 @@ from _shared import DOCS, MINI
 from hcvstr import ConfigError
 from hcvstr.cohort import run_cohort
 from hcvstr.dataset import VARIABLES
-from hcvstr.params import AgentParams
+from hcvstr.params import AgentParams, UnreadParameterWarning
 from hcvstr.protocol import load_protocol, parse_protocol, shipped_protocols
 from hcvstr.task import run_subject
 from hcvstr.worlds import shortest_path_length
@@ -115,7 +115,9 @@ def test_dyna_q_plus_and_kappa_are_accepted_in_agent_and_group_tables(tmp_path):
     text = text.replace('name = "sham"\n', 'name = "sham"\nagent = { kappa = 0 }\n', 1)
     text = text.replace('name = "lesion"\n',
                         'name = "lesion"\nagent = { algorithm = "dyna-q" }\n', 1)
-    p = load_protocol(write(tmp_path, text, "plus.toml"))
+    # the sham group overrides [agent]'s kappa, so only dyna-q takes it, which never reads it
+    with pytest.warns(UnreadParameterWarning, match=r"agent\.kappa: not read by preset dyna-q,"):
+        p = load_protocol(write(tmp_path, text, "plus.toml"))
     assert p.agent.kappa == 0.002
     (sham, lesion) = p.groups
     assert sham.algorithm == "dyna-q-plus" and sham.params.kappa == 0.0
