@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 from _shared import DOCS
 
-from hcvstr.params import AgentParams, RewardParams
+from hcvstr.params import AREAS, READ_BY, AgentParams, RewardParams
 from hcvstr.rat import PRESETS
+from hcvstr.readers import parameter_docs
 
 
 @pytest.mark.parametrize("module", ["hcvstr.params", "hcvstr.worlds", "hcvstr.dorsal_striatum",
@@ -23,7 +24,19 @@ def test_docstring_examples(module):
 def test_model_doc_lists_every_parameter(cls):
     text = (DOCS / "model.md").read_text()
     for f in dataclasses.fields(cls):
-        assert f"| `{f.name}` |" in text, f"docs/model.md has no row for {f.name}"
+        assert text.count(f"| `{f.name}` |") == 1, f"docs/model.md: one row for {f.name}"
+
+
+def test_model_doc_parameters_are_generated_from_the_metadata():
+    """The parameter tables are the metadata's, so doc and code cannot drift apart."""
+    text = (DOCS / "model.md").read_text()
+    begin, end = "<!-- parameters:begin -->\n", "<!-- parameters:end -->"
+    assert text.count(begin) == 1 and text.count(end) == 1
+    written = text[text.index(begin) + len(begin):text.index(end)]
+    assert written == parameter_docs(PRESETS), \
+        "docs/model.md: regenerate the parameter tables with `hcvstr params --markdown`"
+    for f in dataclasses.fields(AgentParams):      # every field grouped by its reading area
+        assert f.metadata["area"] in AREAS and f.metadata["read_by"] in READ_BY
 
 
 def test_model_doc_lists_every_preset():
