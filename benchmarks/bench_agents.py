@@ -51,6 +51,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +146,9 @@ def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None) -> _Contesta
 
     def make(preset, seed):
         world = pkg.GridWorld(maze_30(), rewards={"max_steps": 2000})
-        return pkg.Rat(world, preset, params, lesion, rng=np.random.default_rng(seed))
+        with warnings.catch_warnings():     # every parameter is passed, read or not
+            warnings.simplefilter("ignore", UserWarning)
+            return pkg.Rat(world, preset, params, lesion, rng=np.random.default_rng(seed))
     return _Contestant(label, make)
 
 

@@ -1,9 +1,11 @@
 """Parameters as data, and the one error type that user input raises.
 
 Every model and world parameter is a field of a frozen dataclass whose metadata holds the paper's
-symbol, the units, a one-line meaning and a correct example. The same metadata drives validation
-(:func:`from_mapping`), the unknown-key "did you mean" message, and the parameter tables in
-``docs/model.md``.
+symbol, the units, a one-line meaning, a correct example, the brain area that reads it and which
+presets read it. The same metadata drives validation (:func:`from_mapping`), the unknown-key
+"did you mean" message, the warning for a parameter the chosen preset never reads
+(:mod:`hcvstr.readers`), and the parameter tables in ``docs/model.md``, which are generated from
+it.
 
 Examples
 --------
