@@ -127,7 +127,11 @@ class AgentParams:
     """Learning and deliberation parameters shared by every agent preset.
 
     One instance is shared by all presets in a comparison (the paper's "same parameter settings
-    for fairness"); a preset decides which mechanisms use which parameter.
+    for fairness"); a preset decides which mechanisms use which parameter: the metadata of each
+    field names the brain area that reads it and the presets that do (``hcvstr params PRESET``,
+    :mod:`hcvstr.readers`). :class:`~hcvstr.rat.Rat` warns once per value it is given that its
+    preset never reads (:class:`UnreadParameterWarning`; ``Rat(..., warn_unread=False)`` for a
+    deliberate shared instance).
 
     Parameters
     ----------
