@@ -133,58 +133,22 @@ class AgentParams:
     preset never reads (:class:`UnreadParameterWarning`; ``Rat(..., warn_unread=False)`` for a
     deliberate shared instance).
 
-    Parameters
-    ----------
-    alpha : float, default=0.1
-        Learning rate α of every temporal-difference update (real and replayed).
-    gamma : float, default=0.97
-        Discount factor γ of the value updates.
-    epsilon_start, epsilon_final : float, default=0.5, 0.01
-        ε_0 and ε_f of the improved ε-greedy schedule ε_k = ε_0 − (ε_0 − ε_f)·k/K.
-    beta : float, default=0.5
-        Inverse temperature β of the ventral-striatal softmax (1 / units of Q; with the default
-        ``beta_scale = "td"``, relative to the rat's prediction-error scale).
-    max_depth : int, default=8
-        Max_depth: the deepest forward sweep, in steps.
-    sweep_cert_thr : float, default=0.2
-        SweepCertThr: certainty (p1 − p2) at which the sweep stops.
-    sweep_gamma : float or None, default=None
-        Base of the depth discount γ_j = sweep_gamma^(j−1); None uses ``gamma``.
-    sweep_successor : {"most-probable", "sample"}, default="most-probable"
-        How a sweep branch predicts its next state from the learned counts.
-    sweep_branch_end : {"absorbing", "stop"}, default="absorbing"
-        Whether a branch that ends (in the goal, or where the model knows nothing) keeps adding
-        the value of its last step at every further depth (compared fairly), or stops adding.
-    sweep_value : {"q-sum", "lookahead"}, default="lookahead"
-        What a branch adds up: Algorithm 1's discounted sum of the Q values along it, or the
-        model's n-step return Σ_j γ_j·r̂ + γ_d·Q at its last step.
-    n_plan : int, default=20
-        Dyna replays per real step (Dyna's n).
-    plan_cadence : {"auto", "per-step", "per-episode", "after-goal"}, default="auto"
-        When replays happen; ``"auto"`` is the preset's own (per-step for textbook Dyna-Q,
-        per-episode for the paper's model, as in its Algorithm 2 where the replay loop follows
-        every episode); ``"after-goal"`` replays only after an episode that reached the goal.
-    certainty_form, beta_scale, td_scale_rate, td_scale_floor : see the fields
-        The ventral striatum's certainty (issue 9, item 1).
-    sweep_terminal, volatility_tau, replay_backup, replay_alpha : see the fields
-        How decisions and replays read the model's news (issue 9, item 2).
-    model_memory : see the field
-        How long the transition model remembers (issue 11: worlds whose walls change).
-    vstr_lesion, vte_measure : see the fields
-        What a ventral-striatum lesion removes, and what counts as VTE (issue 9, item 4).
-    kappa : float, default=0.001
-        Dyna-Q+'s exploration bonus κ (Sutton 1990; Sutton & Barto 2018, §8.3), read by the
-        ``dyna-q-plus`` preset only: in planning a modelled reward gains κ·√τ, τ the real steps
-        since that (s, a) was last tried. In reward per √step, so it scales with the rewards:
-        Sutton & Barto's mazes pay R_goal = 1 with no step cost and are usually run with
-        κ = 1e-4 … 1e-3; hcvstr's rewards are ten times theirs (R_goal = 10, R_0 = −0.1 per
-        step, R_obs = −1), so their 1e-4 … 1e-3 is 1e-3 … 1e-2 here. The default is the low
-        end, 1e-3: an 8-move maze has about twice the state-action pairs of their 4-move ones
-        to keep fresh, and at 1e-2 (or at their 1e-3 in their units) the bonus out-earns the goal
-        and the rat explores for ever (measured in an 11 × 5 room with ε = 0.1: about 280 steps
-        per episode late in training, against 19 at 1e-3; in the 30 × 30 benchmark maze 1e-3
-        converges to 70–80 steps against Dyna-Q's 64). 0 leaves Dyna-Q with the untried
-        actions in planning.
+    The Parameters section below is generated from the fields' metadata (:func:`_numpydoc`), as
+    are ``docs/model.md``'s tables: each parameter is documented once.
+
+    Notes
+    -----
+    The default of ``kappa``, Dyna-Q+'s exploration bonus κ (Sutton 1990; Sutton & Barto 2018,
+    §8.3), read by the ``dyna-q-plus`` preset only: in planning a modelled reward gains κ·√τ, τ
+    the real steps since that (s, a) was last tried. In reward per √step, so it scales with the
+    rewards: Sutton & Barto's mazes pay R_goal = 1 with no step cost and are usually run with κ
+    = 1e-4 … 1e-3; hcvstr's rewards are ten times theirs (R_goal = 10, R_0 = −0.1 per step,
+    R_obs = −1), so their 1e-4 … 1e-3 is 1e-3 … 1e-2 here. The default is the low end, 1e-3: an
+    8-move maze has about twice the state-action pairs of their 4-move ones to keep fresh, and
+    at 1e-2 (or at their 1e-3 in their units) the bonus out-earns the goal and the rat explores
+    for ever (measured in an 11 × 5 room with ε = 0.1: about 280 steps per episode late in
+    training, against 19 at 1e-3; in the 30 × 30 benchmark maze 1e-3 converges to 70–80 steps
+    against Dyna-Q's 64). 0 leaves Dyna-Q with the untried actions in planning.
     """
 
     alpha: float = _p(0.1, area="dorsal striatum",
@@ -400,6 +364,44 @@ class RewardParams:
     def sigma_for(self, width: int, height: int) -> float:
         """σ for a maze of this size (``sigma`` or a third of the larger side)."""
         return float(self.sigma) if self.sigma is not None else max(width, height) / 3.0
+
+
+def _numpydoc(cls: type) -> str:
+    """The numpydoc ``Parameters`` section of a parameter dataclass, from its fields' metadata."""
+    import textwrap
+
+    lines = ["Parameters", "----------"]
+    for f in dataclasses.fields(cls):
+        m = f.metadata
+        check = m["check"]
+        if check.startswith("choice:"):
+            kind = "{" + ", ".join(f'"{c}"' for c in check[len("choice:"):].split("|")) + "}"
+        else:
+            kind = "int" if check.startswith("int") else "float"
+            kind += " or None" if check.endswith("|none") else ""
+        default = "None" if f.default is None else repr(f.default).replace("'", '"')
+        lines.append(f"{f.name} : {kind}, default={default}")
+        units = {"": "", "1": "dimensionless"}.get(m["units"], m["units"])
+        about = ", ".join(x for x in (m["symbol"], units) if x)
+        reader = "a world parameter" if m["area"] == "world" else f"read by the {m['area']}"
+        doc = m["doc"]
+        doc = doc[0].upper() + doc[1:] if doc[0].isascii() else doc
+        text = f"{doc} ({about + '; ' if about else ''}{reader})."
+        lines += textwrap.wrap(text, 92, initial_indent="    ", subsequent_indent="    ")
+    return "\n".join("    " + ln if ln else ln for ln in lines) + "\n"
+
+
+def _document(cls: type) -> None:
+    """Put the generated ``Parameters`` section into ``cls.__doc__`` (before its ``Notes``)."""
+    doc = cls.__doc__ or ""
+    section = _numpydoc(cls)
+    at = doc.find("    Notes\n")
+    cls.__doc__ = (doc[:at] + section + "\n" + doc[at:]) if at >= 0 else \
+        doc.rstrip() + "\n\n" + section
+
+
+_document(AgentParams)
+_document(RewardParams)
 
 
 class Settings(NamedTuple):

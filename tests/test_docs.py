@@ -65,3 +65,12 @@ def test_compiled_code_cache_is_purged_when_a_brain_area_changes(tmp_path, monke
     src.write_text(src.read_text() + "\n# edited\n")
     hcvstr._purge_stale_compiled_code()                    # an inlined helper changed: purged
     assert not (cache / "rat.run_block-1.py311.nbi").exists()
+
+
+@pytest.mark.parametrize("cls", [AgentParams, RewardParams])
+def test_parameter_docstrings_are_the_metadata(cls):
+    """help(AgentParams) documents each field once, from the same metadata as docs/model.md."""
+    doc = cls.__doc__
+    assert doc.count("    Parameters\n    ----------\n") == 1
+    for f in dataclasses.fields(cls):
+        assert doc.count(f"\n    {f.name} : ") == 1, f.name
