@@ -244,7 +244,31 @@ def _validate(args: argparse.Namespace) -> int:
           f"{_n(int(world.choice_cells.sum()), 'choice-point cell')}, "
           f"{_n(len(p.movers), 'moving obstacle')}{extra}; "
           f"{_n(len(p.record), 'recorded episode')}")
+    print("\n".join(_parameter_lines(p)))
     return EXIT_OK
+
+
+def _parameter_lines(protocol) -> list[str]:
+    """Each group's preset and the parameters it sets away from their defaults."""
+    import dataclasses
+
+    from .params import AgentParams
+
+    defaults = AgentParams()
+    lines = ["  parameters that differ from the defaults (hcvstr params PRESET lists them all):"]
+    for g in protocol.groups:
+        changed = [f"{f.name} = {_toml(getattr(g.params, f.name))}"
+                   for f in dataclasses.fields(AgentParams)
+                   if getattr(g.params, f.name) != getattr(defaults, f.name)]
+        lines.append(f"    {g.name} ({g.algorithm}): {', '.join(changed) or 'none'}")
+    return lines
+
+
+def _toml(value) -> str:
+    """A parameter value as a protocol writes it."""
+    if value is None:
+        return "unset"
+    return f'"{value}"' if isinstance(value, str) else repr(value)
 
 
 def _n(count: int, noun: str) -> str:
@@ -300,6 +324,7 @@ def _info(args: argparse.Namespace) -> int:
     from .dataset import describe_result
 
     print(describe_result(args.result))
+    print("\n".join(_stored_parameter_lines(args.result)))
     try:
         from hcvstr.analysis.anomalies import find_anomalies
     except ImportError:  # the analysis layer is not installed: the summary alone
@@ -311,6 +336,27 @@ def _info(args: argparse.Namespace) -> int:
         for a in found:
             print(f"  - {a.message}")
     return EXIT_OK
+
+
+def _stored_parameter_lines(result: Path) -> list[str]:
+    """:func:`_parameter_lines` of the protocol stored in a dataset (read by this hcvstr)."""
+    import warnings
+
+    import xarray as xr
+
+    from .protocol import parse_protocol
+
+    with xr.open_dataset(result, engine="netcdf4") as ds:
+        text, name = ds.attrs.get("protocol"), ds.attrs.get("protocol_file", str(result))
+    if not text:
+        return []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            protocol = parse_protocol(text, source=name)
+    except ConfigError as err:
+        return [f"  parameters: its protocol does not validate with this hcvstr ({err})"]
+    return _parameter_lines(protocol)
 
 
 def _analyze(args: argparse.Namespace) -> int:

@@ -193,3 +193,11 @@ def test_params_command_lists_a_presets_values(capsys):
         "hcvstr params: PRESET: expected one of sarsa, q-learning, dyna-q, dyna-q-plus, "
         "vte-dyna-q, vte-no-certainty, no-sweep, got 'sarsaa' (did you mean 'sarsa'?) "
         "(e.g. hcvstr params sarsa)\n")
+
+
+def test_validate_shows_each_groups_parameters_away_from_the_defaults(capsys):
+    assert main(["validate", "tolman1930_detour"]) == 0
+    assert capsys.readouterr().out.splitlines()[1:] == [
+        "  parameters that differ from the defaults (hcvstr params PRESET lists them all):",
+        '    sham (vte-dyna-q): plan_cadence = "per-step", model_memory = 4',
+        '    lesion (vte-dyna-q): plan_cadence = "per-step", model_memory = 4']
