@@ -327,18 +327,24 @@ def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pre
 
 
 @njit(cache=True)
-def store_untried(s, a, total, r_hat, exp_pair, n_exp):
+def store_untried(s, a, first, total, r_hat, exp_pair, n_exp):
     """Dyna-Q+: keep every choosable action of a visited state in the experience store.
 
-    Called right after :func:`encode` encoded (s, a) (only for the ``dyna-q-plus`` preset). On
-    the first action ever encoded from s, the store receives every other choosable action of s
-    as well (choosable: ``r_hat`` > −∞), so that the untried ones are planned too (Sutton &
-    Barto 2018, §8.3, footnote); on the first try of an action already stored that way, the
-    duplicate :func:`encode` has just appended at the end of the store is taken back. The
-    store then holds each (s, a) of every visited state exactly once, tried or not, and a
-    replay draws them uniformly; ``total[s, a] == 0`` tells the untried ones.
+    Called right after :func:`encode` encoded (s, a) (only for the ``dyna-q-plus`` preset), with
+    ``first`` whether that was the first try of (s, a), i.e. whether ``total[s, a]`` was 0
+    before :func:`encode` (the caller reads it before: after :func:`encode` and
+    :func:`forget` the count alone cannot tell, since with ``model_memory`` 1 every encoded
+    pair is left at a count of 1). On the first action ever encoded from s, the store receives
+    every other choosable action of s as well (choosable: ``r_hat`` > −∞), so that the untried
+    ones are planned too (Sutton & Barto 2018, §8.3, footnote); on the first try of an action
+    already stored that way, the duplicate :func:`encode` has just appended at the end of the
+    store is taken back. The store then holds each (s, a) of every visited state exactly once,
+    tried or not, and a replay draws them uniformly; ``total[s, a] == 0`` tells the untried
+    ones. Once a pair is tried its count stays positive (:func:`forget` keeps at least
+    ``model_memory`` ≥ 1 outcomes; :meth:`Hippocampus.silence` keeps the untried pairs of a
+    state that stays visited), so a state is visited when any of its counts is positive.
     """
-    if total[s, a] != 1:
+    if not first:
         return                       # not a first try: encode appended nothing
     for b in range(8):
         if b != a and total[s, b] > 0:
@@ -681,7 +687,7 @@ class Hippocampus:
         if silenced is not None:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 
-    def silence(self, cells: np.ndarray) -> None:
+    def silence(self, cells: np.ndarray, *, keep_untried: bool = False) -> None:
         """Silence place cells now (a lesion that begins after training), forgetting what they held.
 
         From now on no transition from or into a silenced cell is encoded (as for a lesion from
@@ -696,6 +702,11 @@ class Hippocampus:
         ----------
         cells : ndarray of bool, shape (n_cells,)
             The place cells to silence (cells already silent stay so).
+        keep_untried : bool, default=False
+            The store also holds the untried actions of every visited state (Dyna-Q+,
+            :func:`store_untried`): a state that keeps an outcome keeps all its entries, tried
+            or not, and a state left without any outcome leaves the store entirely, as for a
+            rat lesioned from the start.
         """
         w = self.world
         cells = np.asarray(cells, dtype=bool)
@@ -725,7 +736,10 @@ class Hippocampus:
             predict(s, a, w.succ, self.best_slot, self.multi, self.reward, self.done,
                     self.pred_next, self.pred_reward)
         pairs = self.exp_pair[:self.n_exp[0]]
-        keep = pairs[(self.total > 0).reshape(-1)[pairs]]
+        kept = (self.total > 0).reshape(-1)[pairs]
+        if keep_untried:
+            kept |= (self.total > 0).any(axis=1)[pairs >> 3]
+        keep = pairs[kept]
         self.exp_pair[:] = 0
         self.exp_pair[:keep.size] = keep
         self.n_exp[0] = keep.size

@@ -450,6 +450,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
         if st.beta_td and not st.learn_q:
             rpe = r - r_hat[s, a]      # the model's reward prediction error, before encoding
         # -- hippocampus: encode the transition (the lesion gate is inside) --------------------
+        first = st.dyna_plus and total[s, a] == 0    # read before encode() and forget() count
         encoded = encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi,
                          reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell)
         if st.model_memory > 0 and encoded:
@@ -457,7 +458,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
         if encoded:
             predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next, pred_reward)
         if st.dyna_plus and encoded:
-            store_untried(s, a, total, r_hat, exp_pair, n_exp)
+            store_untried(s, a, first, total, r_hat, exp_pair, n_exp)
         if st.volatile:
             if encoded:
                 volatility_update(s, a, r, done, last_seen, vol, rate)
@@ -744,7 +745,7 @@ class Rat:
             return
         self.lesion_active = True
         if self._silenced.any():
-            self.hippocampus.silence(self._silenced)
+            self.hippocampus.silence(self._silenced, keep_untried=self.dyna_plus)
         self._wire()
 
     def _wire(self) -> None:

@@ -8,6 +8,7 @@ the ``dyna-q-plus`` preset (encode, store the untried actions, stamp the clock, 
 
 import numpy as np
 import pytest
+import xarray as xr
 from scipy import stats
 
 from hcvstr import GridWorld, Rat
@@ -25,9 +26,10 @@ def _step(hc, s, a, r, *, hit=False):
     m = hc.model
     k = STAY_SLOT if hit else ACTION_SLOT[a]
     s2 = hc.world.succ[s, k]
+    first = hc.total[s, a] == 0
     if encode(s, a, k, r, False, s, s2, m.counts, m.total, m.best_slot, m.multi, m.reward,
               m.done, m.r_hat, m.exp_pair, m.n_exp, m.alive_cell):
-        store_untried(s, a, m.total, m.r_hat, m.exp_pair, m.n_exp)
+        store_untried(s, a, first, m.total, m.r_hat, m.exp_pair, m.n_exp)
         volatility_update(s, a, r, False, m.last_seen, m.vol, 0.05)
     m.vol[0] += 1.0
 
@@ -143,6 +145,96 @@ def test_in_the_loop_the_store_is_every_choosable_pair_of_the_visited_states():
         assert set(store.tolist()) == want
         assert hc.vol[0] == hist.episodes["steps"].sum()          # the clock runs without τ_vol
         assert np.array_equal(np.isfinite(rat.Q), world.choosable)  # planning kept the mask
+
+
+def _assert_store_is_every_choosable_pair_of_the_visited_states(rat):
+    hc, world = rat.hippocampus, rat.world
+    store = hc.exp_pair[:hc.n_experienced].tolist()
+    assert len(set(store)) == len(store)                           # each pair once
+    visited = (hc.total > 0).any(axis=1)
+    assert set(store) == {s * 8 + a for s in np.nonzero(visited)[0] for a in range(8)
+                          if world.choosable[s, a]}
+
+
+@pytest.mark.parametrize("memory", [1, 2])
+def test_a_bounded_memory_keeps_the_store_exact(memory):
+    """``forget`` leaves a tried pair at a count of ``memory``: with 1, every encoded pair
+    looked like a first try to a test of the count after encoding, and each step from a visited
+    state took one entry off the store, until its size went negative and the replay read outside
+    it (a segmentation fault)."""
+    world = GridWorld(ROOM, rewards={"max_steps": 200})
+    rat = Rat(world, "dyna-q-plus", {"model_memory": memory}, rng=np.random.default_rng(4))
+    for _ in range(5):
+        rat.train(4, "G")
+        _assert_store_is_every_choosable_pair_of_the_visited_states(rat)
+    assert (rat.hippocampus.total <= memory).all()
+
+
+def test_a_later_hippocampal_lesion_keeps_the_untried_pairs_of_the_visited_states():
+    """A post-training lesion forgets the outcomes from or into silenced cells; a state that
+    keeps an outcome keeps its untried actions in the store, one left with none leaves it, and
+    the store stays exact while the lesioned rat goes on."""
+    world = GridWorld(ROOM, rewards={"max_steps": 200})
+    rat = Rat(world, "dyna-q-plus", lesion={"hippocampus": 0.3}, rng=np.random.default_rng(5),
+              lesion_active=False)
+    rat.train(8, "G")
+    before = rat.hippocampus.n_experienced
+    rat.activate_lesion()
+    _assert_store_is_every_choosable_pair_of_the_visited_states(rat)
+    assert rat.hippocampus.n_experienced < before
+    rat.train(8, "G")
+    _assert_store_is_every_choosable_pair_of_the_visited_states(rat)
+
+
+#: The protocol that crashed (exit 139): Dyna-Q+ with a one-outcome memory and a layout change.
+PHASE_CHANGE = '''[protocol]
+name = "phase-change-dyna-q-plus"
+description = "Dyna-Q+ with a one-outcome memory while a wall closes the short way."
+[maze]
+layout = """
+#######
+#....G#
+#.....#
+#S....#
+#######
+"""
+moves = 4
+max_steps = 2000
+[agent]
+algorithm = "dyna-q-plus"
+model_memory = 1
+[[phases]]
+name = "open"
+episodes = 20
+goal = "G"
+[[phases]]
+name = "closed"
+episodes = 20
+goal = "G"
+layout = """
+#######
+#....G#
+#.###.#
+#S....#
+#######
+"""
+[[groups]]
+name = "plus"
+[cohort]
+subjects = 2
+seed = 1
+'''
+
+
+def test_dyna_q_plus_with_a_one_outcome_memory_runs_a_phase_change_to_a_dataset(tmp_path, cli):
+    """In a subprocess, so that a crash of the compiled code fails this test, not the session."""
+    (tmp_path / "p.toml").write_text(PHASE_CHANGE)
+    out = tmp_path / "p.nc"
+    done = cli("run", tmp_path / "p.toml", "-o", out, "--quiet", timeout=600)
+    assert done.returncode == 0, done.stderr
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["subject"] == 2 and ds.sizes["episode"] == 40
+        assert bool(ds["reached_goal"].all())
 
 
 def test_without_replays_dyna_q_plus_is_q_learning_bit_for_bit():
