@@ -171,7 +171,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .cohort import COMPILING, compiled_code_is_cold, exit_at_next_interrupt, run_cohort
+    from .cohort import (
+        COMPILING,
+        OutputError,
+        WorkerDied,
+        compiled_code_is_cold,
+        exit_at_next_interrupt,
+        run_cohort,
+    )
     from .protocol import load_protocol, resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
@@ -190,8 +197,28 @@ def _run(args: argparse.Namespace) -> int:
         print(f"interrupted; finished subjects are kept in {out}.parts/ — rerun the same "
               "command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OutputError as err:
+        print(f"hcvstr run: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    except WorkerDied as err:
+        print(f"hcvstr run: {err}; the finished subjects are kept in {out}.parts/ — rerun the "
+              "same command to resume", file=sys.stderr)
+        return EXIT_FAILED
     print(f"dataset written to {out}")
     return EXIT_OK
+
+
+def _write_failed(command: str, err: OSError, where: Path, rerun: str) -> int:
+    """Print one line for an ``OSError`` while writing; return :data:`EXIT_FAILED`.
+
+    The line names the path, the error (a full disk: ENOSPC) and what rerunning does.
+    """
+    path = err.filename if isinstance(err.filename, (str, os.PathLike)) else where
+    reason = (f"[Errno {err.errno}] {err.strerror}" if err.strerror
+              else f"{type(err).__name__}: {err}")
+    print(f"hcvstr {command}: {path}: cannot be written ({reason}); free space (or fix the "
+          f"cause) and {rerun}", file=sys.stderr)
+    return EXIT_FAILED
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -266,7 +293,11 @@ def _analyze(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(" ".join(str(p) for p in parts), file=sys.stderr)
 
-    report = write_report(args.result, args.output, progress=say, jobs=args.jobs)
+    try:
+        report = write_report(args.result, args.output, progress=say, jobs=args.jobs)
+    except OSError as err:
+        return _write_failed("analyze", err, out, "rerun the same command with --force to write "
+                             "the report again (the dataset is not changed)")
     print(f"report written to {report.path}")
     if report.failed:
         for step, err in report.failed:
@@ -292,13 +323,24 @@ def _reproduce(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    from hcvstr.cohort import COMPILING, compiled_code_is_cold
+    from hcvstr.cohort import COMPILING, OutputError, WorkerDied, compiled_code_is_cold
 
     if compiled_code_is_cold():
         say(COMPILING)
+    resume = ("rerun the same command with --force to resume (finished subjects are kept in "
+              "the datasets' .parts/ directories)")
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
                             progress=say)
+    except OutputError as err:
+        print(f"hcvstr reproduce: {err.path}: cannot be written ({err.reason}); free space (or "
+              f"fix the cause) and {resume}", file=sys.stderr)
+        return EXIT_FAILED
+    except WorkerDied as err:
+        print(f"hcvstr reproduce: {err}; {resume}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as err:
+        return _write_failed("reproduce", err, out, resume)
     except KeyboardInterrupt:
         from .cohort import exit_at_next_interrupt
 

@@ -31,8 +31,9 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
@@ -48,7 +49,39 @@ from .task import run_subject
 
 __all__ = ["subject_job", "check_output", "check_writable", "compiled_code_is_cold",
            "COMPILING", "exit_at_next_interrupt", "LocalWorkers", "local_workers",
-           "run_cohort", "run_protocol"]
+           "run_cohort", "run_protocol", "OutputError", "WorkerDied"]
+
+
+class OutputError(Exception):
+    """A run's output (a subject's part or the final dataset) could not be written.
+
+    The message is one line: the path, the error, where the finished subjects are kept and that
+    rerunning the same command resumes.
+
+    Attributes
+    ----------
+    path : Path
+        The file or directory that could not be written.
+    reason : str
+        The error (``"[Errno 28] No space left on device"``).
+    parts : Path
+        The directory that keeps the run's finished subjects.
+    """
+
+    def __init__(self, path: Path, err: OSError, parts: Path):
+        self.path, self.parts = path, parts
+        self.reason = (f"[Errno {err.errno}] {err.strerror}" if err.strerror
+                       else f"{type(err).__name__}: {err}")
+        super().__init__(f"{path}: cannot be written ({self.reason}); the finished subjects are "
+                         f"kept in {parts}/ — free space (or fix the cause) and rerun the same "
+                         "command to resume")
+
+
+class WorkerDied(Exception):
+    """A local worker process died while it ran a subject (a signal, the out-of-memory killer).
+
+    The message names the subject and how the process ended (``str(err)``, one line).
+    """
 
 
 def subject_job(protocol: Protocol, subject: int,
@@ -62,6 +95,24 @@ def subject_job(protocol: Protocol, subject: int,
 _REPORTED_CPU = 0.0
 
 
+#: In a pool worker: where it announces each subject it starts (see :func:`_announce`).
+_ANNOUNCE = None
+
+
+def _announce(subject: int) -> None:
+    """Tell the parent that this worker process starts ``subject`` (read if the worker dies).
+
+    One small write to a pipe shared by the pool's workers, without a lock (a write of less
+    than ``PIPE_BUF`` bytes is atomic), so that a worker killed at any moment cannot block the
+    others. Nothing is announced outside a pool.
+    """
+    if _ANNOUNCE is not None:
+        try:
+            _ANNOUNCE.send_bytes(f"{os.getpid()} {subject}".encode())
+        except OSError:
+            pass
+
+
 def _timed_job(protocol: Protocol, subject: int) -> tuple[xr.Dataset, float]:
     """:func:`subject_job` in a pool worker, with the worker's CPU seconds since its last report.
 
@@ -69,6 +120,7 @@ def _timed_job(protocol: Protocol, subject: int) -> tuple[xr.Dataset, float]:
     compiled code), so the reports of a pool sum to its workers' CPU time while it lives.
     """
     global _REPORTED_CPU
+    _announce(subject)
     ds = subject_job(protocol, subject)
     now = time.process_time()
     used, _REPORTED_CPU = now - _REPORTED_CPU, now
@@ -180,15 +232,22 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
     ConfigError
         For an output that exists without ``force``, parts of another run, or a scheduler that
         cannot be reached or is not installed.
+    OutputError
+        When a part or the dataset cannot be written (a full disk, any ``OSError``): the parts
+        written so far stay, and the same call resumes.
+    WorkerDied
+        When a local worker process died while it ran a subject.
     """
     check_output(out, force=force)
     n_ep = protocol.n_episodes
     bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
     fresh: dict[int, xr.Dataset] = {}
+    parts = out.with_name(out.name + ".parts")
     where = (_shared(workers) if workers is not None        # bad --scheduler: nothing written
              else _workers(jobs, scheduler))
     with where as run_subjects:
-        store = PartStore(out, run_key(protocol), discard_other=force)
+        with _writing(parts, parts):
+            store = PartStore(out, run_key(protocol), discard_other=force)
         done = store.done()
         todo = [s for s in range(protocol.n_subjects) if s not in done]
         with tqdm(total=protocol.n_subjects, initial=len(done), desc="subjects", unit="rat",
@@ -196,15 +255,27 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
                 tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep,
                      desc="episodes", unit="ep", position=1, **bars) as episodes:
             for subject, ds in run_subjects(protocol, todo, episodes.update):
-                with _ctrl_c_after():
+                with _ctrl_c_after(), _writing(store.dir, parts):
                     store.write(subject, ds)
                 fresh[subject] = ds
                 subjects.update(1)
     # a subject of this run as it came (equal to its part read back: tests/test_cohort.py)
-    write_atomic(combine([fresh[s] if s in fresh else store.read(s)
-                          for s in range(protocol.n_subjects)], protocol), out)
+    final = combine([fresh[s] if s in fresh else store.read(s)
+                     for s in range(protocol.n_subjects)], protocol)
+    with _writing(out, parts):
+        write_atomic(final, out)
     store.remove()
     return out
+
+
+@contextmanager
+def _writing(path: Path, parts: Path) -> Iterator[None]:
+    """Turn an ``OSError`` of the block (a write of ``path``) into an :class:`OutputError`."""
+    try:
+        yield
+    except OSError as err:
+        where = Path(err.filename) if isinstance(err.filename, (str, os.PathLike)) else path
+        raise OutputError(where, err, parts) from None
 
 
 def run_protocol(protocol: Protocol | str | Path, *, jobs: int = 1,
@@ -289,6 +360,18 @@ class LocalWorkers:
     jobs: int
     pool: ProcessPoolExecutor
     cpu_s: float = 0.0
+    announced: object = None
+    running: dict = field(default_factory=dict)
+
+    def read_announcements(self) -> None:
+        """Note which subject each worker process started last (``running``: pid → subject)."""
+        conn = self.announced
+        try:
+            while conn is not None and conn.poll(0):
+                pid, subject = conn.recv_bytes().split()
+                self.running[int(pid)] = int(subject)
+        except (OSError, EOFError, ValueError):
+            pass
 
 
 @contextmanager
@@ -305,15 +388,16 @@ def local_workers(jobs: int) -> Iterator[LocalWorkers]:
     ...     for name in ("tmaze_reversal", "tmaze_sweep_vs_nosweep"):
     ...         run_cohort(load_protocol(name), Path(f"{name}.nc"), workers=workers)
     """
-    pool = _spawn_pool(jobs)
+    pool, announced = _spawn_pool(jobs)
     try:
-        yield LocalWorkers(jobs, pool)
+        yield LocalWorkers(jobs, pool, announced=announced)
     except BaseException:
         exit_at_next_interrupt()
         _terminate(pool)
         raise
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
+        announced.close()
 
 
 @contextmanager
@@ -321,9 +405,13 @@ def _shared(workers: LocalWorkers) -> Iterator[Runner]:
     yield partial(_on_pool, workers.pool, workers=workers)
 
 
-def _spawn_pool(jobs: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)
+def _spawn_pool(jobs: int):
+    """The worker processes, and the reading end of the pipe they announce their subjects on."""
+    context = multiprocessing.get_context("spawn")
+    reader, writer = context.Pipe(duplex=False)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_start_worker,
+                               initargs=(writer,))
+    return pool, reader
 
 
 @contextmanager
@@ -349,9 +437,14 @@ def _ctrl_c_after() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
-def _ignore_sigint() -> None:
-    """In a worker: Ctrl-C is the parent's to handle (no traceback from each worker)."""
+def _start_worker(announce) -> None:
+    """In a worker: leave Ctrl-C to the parent; keep the pipe to announce subjects on.
+
+    The parent handles Ctrl-C (no traceback from each worker); see :func:`_announce`.
+    """
+    global _ANNOUNCE
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _ANNOUNCE = announce
 
 
 def exit_at_next_interrupt() -> None:
@@ -399,11 +492,57 @@ def _on_pool(pool: ProcessPoolExecutor, protocol: Protocol, todo: list[int],
         if main:
             signal.signal(signal.SIGINT, previous)
     for f in as_completed(futures):     # (a failure ends the caller's pool too)
-        ds, cpu = f.result()
+        try:
+            ds, cpu = f.result()
+        except BrokenProcessPool:
+            raise WorkerDied(_death(pool, workers, protocol)) from None
         if workers is not None:
             workers.cpu_s += cpu
+            workers.read_announcements()
         progress(protocol.n_episodes)
         yield futures[f], ds
+
+
+def _death(pool: ProcessPoolExecutor, workers: LocalWorkers | None, protocol: Protocol) -> str:
+    """One line: which subject's worker process died, and how (its signal or exit status).
+
+    The pool ends its other workers when one dies (with SIGTERM): the dead one is the process
+    that had already ended when the failure arrived, or else the one not ended by SIGTERM.
+    """
+    procs = dict(getattr(pool, "_processes", None) or {})
+    ended = {pid: p.exitcode for pid, p in procs.items() if p.exitcode is not None}
+    if len(ended) != 1:
+        for p in procs.values():
+            p.join(timeout=2.0)
+        codes = {pid: p.exitcode for pid, p in procs.items() if p.exitcode is not None}
+        ended = ({pid: c for pid, c in codes.items() if c != -signal.SIGTERM}
+                 or codes)
+    running = {}
+    if workers is not None:
+        workers.read_announcements()
+        running = workers.running
+    if not ended:
+        return "a worker process died (its exit status is unknown)"
+    said = []
+    for pid, code in sorted(ended.items()):
+        if code < 0:
+            try:
+                sig = signal.Signals(-code)
+                how = f"died of signal {sig.name} ({signal.strsignal(sig) or sig.name})"
+            except ValueError:
+                how = f"died of signal {-code}"
+            if code == -signal.SIGKILL:
+                how += "; the system may have run out of memory"
+        else:
+            how = f"exited with status {code}"
+        subject = running.get(pid)
+        if subject is None:
+            said.append(f"a worker process (pid {pid}) {how} before it started a subject")
+        else:
+            group, index = protocol.subject(subject)
+            said.append(f"subject {subject} ({protocol.groups[group].name} rat {index}): its "
+                        f"worker process (pid {pid}) {how}")
+    return "; ".join(said)
 
 
 def _on_dask(client, protocol: Protocol, todo: list[int],
