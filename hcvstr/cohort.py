@@ -68,10 +68,14 @@ class OutputError(Exception):
         The directory that keeps the run's finished subjects.
     """
 
-    def __init__(self, path: Path, err: OSError, parts: Path):
+    def __init__(self, path: Path, err: OSError | str, parts: Path):
         self.path, self.parts = path, parts
-        self.reason = (f"[Errno {err.errno}] {err.strerror}" if err.strerror
-                       else f"{type(err).__name__}: {err}")
+        if isinstance(err, str):
+            self.reason = err
+        elif err.strerror:
+            self.reason = f"[Errno {err.errno}] {err.strerror}"
+        else:
+            self.reason = f"{type(err).__name__}: {err}"
         super().__init__(f"{path}: cannot be written ({self.reason}); the finished subjects are "
                          f"kept in {parts}/ — free space (or fix the cause) and rerun the same "
                          "command to resume")
@@ -270,12 +274,27 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
 
 @contextmanager
 def _writing(path: Path, parts: Path) -> Iterator[None]:
-    """Turn an ``OSError`` of the block (a write of ``path``) into an :class:`OutputError`."""
+    """Turn an ``OSError`` of the block (a write of ``path``) into an :class:`OutputError`.
+
+    The netCDF library reports a full disk as ``RuntimeError("NetCDF: HDF error")``, without
+    an errno: that error names the space left on the file system instead.
+    """
     try:
         yield
     except OSError as err:
         where = Path(err.filename) if isinstance(err.filename, (str, os.PathLike)) else path
         raise OutputError(where, err, parts) from None
+    except RuntimeError as err:
+        if not str(err).startswith("NetCDF:"):
+            raise
+        try:
+            import shutil
+
+            free = shutil.disk_usage(path.absolute().parent).free
+            space = f"; {free / 1e6:.1f} MB free on its file system"
+        except OSError:
+            space = ""
+        raise OutputError(path, f"{err}{space}", parts) from None
 
 
 def run_protocol(protocol: Protocol | str | Path, *, jobs: int = 1,

@@ -143,3 +143,20 @@ def test_a_worker_killed_by_a_signal_is_one_line_naming_the_subject(tmp_path, mi
     monkeypatch.undo()
     assert main(args) == 0
     assert out.exists() and not parts.exists()
+
+
+def test_the_netcdf_librarys_full_disk_error_is_one_line_too(tmp_path, mini, capfd, monkeypatch):
+    """netCDF4 reports a full disk while closing the file as ``RuntimeError("NetCDF: HDF
+    error")`` (seen on a 9.3 MB tmpfs with tmaze_reversal: its parts fit, the dataset not)."""
+    out = tmp_path / "mini.nc"
+
+    def hdf_error(ds, path):
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(cohort, "write_atomic", hdf_error)
+    assert main(["run", str(mini), "-o", str(out), "--quiet"]) == 1
+    lines = _err_lines(capfd)
+    assert len(lines) == 1
+    assert lines[0].startswith(f"hcvstr run: {out}: cannot be written (NetCDF: HDF error; ")
+    assert "MB free on its file system)" in lines[0]
+    assert "rerun the same command to resume" in lines[0]
