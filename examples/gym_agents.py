@@ -1,6 +1,6 @@
 """The Gymnasium environment ``hcvstr/GridMaze-v0``: a random agent, then an hcvstr rat.
 
-``import hcvstr`` registers the environment (``docs/gym.md``). The random agent draws among the
+``import hcvstr.gym`` registers the environment (``docs/gym.md``). The random agent draws among the
 moves the action mask allows. The rat learns the maze with hcvstr's compiled loop
 (:meth:`hcvstr.Rat.train`) and then acts through the environment step by step, greedily on its
 decision values ``rat.V`` (indexed by the environment's observation, the state). The last frame
@@ -15,7 +15,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-import hcvstr  # noqa: F401  (registers hcvstr/GridMaze-v0)
+import hcvstr.gym  # noqa: F401  (registers hcvstr/GridMaze-v0)
 from hcvstr import GridWorld, Rat
 
 LAYOUT = """

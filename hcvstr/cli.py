@@ -133,6 +133,7 @@ def entry() -> None:
     the thread that managed the terminated worker pool, which can wait for ever on a worker
     killed mid-message (seen once in CI: no exit within 30 s of the second Ctrl-C).
     """
+    process_settings()
     status = main()
     if status == EXIT_INTERRUPTED:
         for stream in (sys.stdout, sys.stderr):
@@ -142,6 +143,27 @@ def entry() -> None:
                 pass
         os._exit(status)
     sys.exit(status)
+
+
+#: Environment settings of a command's process, made by :func:`process_settings`.
+#: ``OPENBLAS_THREAD_TIMEOUT``: OpenBLAS (numpy's BLAS) keeps each idle worker thread spinning
+#: for 2**28 cycles after a threaded call; between the calls of a statistics fit that spin is
+#: pure CPU taken from the other processes (``hcvstr analyze --jobs``, ``reproduce``'s lanes).
+#: The timeout sets how a thread waits, not what it computes (docs/analysis.md).
+PROCESS_ENVIRONMENT = {"OPENBLAS_THREAD_TIMEOUT": "4"}
+
+
+def process_settings() -> None:
+    """Make the settings that hold for a whole command's process and the workers it starts.
+
+    Called by :func:`entry` (the ``hcvstr`` command, ``python -m hcvstr``) before anything loads
+    numpy, which reads them once, so ``import hcvstr`` leaves the environment alone. Each of
+    :data:`PROCESS_ENVIRONMENT` is set unless the user set it; the workers inherit them.
+    """
+    if "numpy" in sys.modules:        # too late for this process: keep it consistent
+        return
+    for key, value in PROCESS_ENVIRONMENT.items():
+        os.environ.setdefault(key, value)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -171,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .cohort import COMPILING, compiled_code_is_cold, exit_at_next_interrupt, run_cohort
+    from .cohort import exit_at_next_interrupt, run_cohort
     from .protocol import load_protocol, resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
@@ -180,9 +202,7 @@ def _run(args: argparse.Namespace) -> int:
     protocol = load_protocol(args.protocol).shortened(
         subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
     out = args.output or Path("results") / f"{resolve_protocol(args.protocol).stem}.nc"
-    if not args.quiet and compiled_code_is_cold():
-        print(COMPILING, file=sys.stderr, flush=True)
-    try:
+    try:                      # a cold cache: run_cohort shows the compilation first
         run_cohort(protocol, out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                    progress=not args.quiet)
     except KeyboardInterrupt:
@@ -294,8 +314,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     from hcvstr.cohort import COMPILING, compiled_code_is_cold
 
-    if compiled_code_is_cold():
-        say(COMPILING)
+    if compiled_code_is_cold() and not sys.stderr.isatty():   # a terminal: the first run's
+        say(f"{COMPILING} …")                                # own status line says it
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
                             progress=say)

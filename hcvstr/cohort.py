@@ -41,14 +41,15 @@ import xarray as xr
 from tqdm import tqdm
 
 # hcvstr
+from ._numba_cache import ensure_fresh
 from .dataset import PartStore, combine, run_key, subject_dataset, write_atomic
 from .params import ConfigError
 from .protocol import Protocol
 from .task import run_subject
 
 __all__ = ["subject_job", "check_output", "check_writable", "compiled_code_is_cold",
-           "COMPILING", "exit_at_next_interrupt", "LocalWorkers", "local_workers",
-           "run_cohort", "run_protocol"]
+           "COMPILING", "COMPILED", "warm_up", "compile_status", "exit_at_next_interrupt",
+           "LocalWorkers", "local_workers", "run_cohort", "run_protocol"]
 
 
 def subject_job(protocol: Protocol, subject: int,
@@ -75,9 +76,75 @@ def _timed_job(protocol: Protocol, subject: int) -> tuple[xr.Dataset, float]:
     return ds, used
 
 
-#: The line printed before a run that must first compile the model (numba's cache is cold).
-COMPILING = ("compiling the model (about a minute, once; later runs reuse the compiled code) "
-             "...")
+#: The status line while a run first compiles the model (numba's cache is cold), with the
+#: elapsed seconds; ``hcvstr reproduce`` prints it once, before its first run.
+COMPILING = "compiling the model (once; later runs reuse the compiled code)"
+
+#: The line that ends the status: ``COMPILED.format(seconds)``.
+COMPILED = "compiled the model in {:.0f} s (once; later runs reuse the compiled code)"
+
+
+def warm_up(protocol: Protocol) -> None:
+    """Compile the model in this process: one subject of each group, one episode per phase.
+
+    Every group's preset and lesion takes its compiled path once, so the runs that follow (in
+    this process, or in local workers, which load numba's cache) start at once. Nothing of it
+    is kept; each subject's generator is its own (the run's results do not change).
+    """
+    short = protocol.shortened(subjects=1, episodes_scale=1e-9)
+    for group in range(len(short.groups)):
+        run_subject(short, group, 0)
+
+
+@contextmanager
+def compile_status(show: bool, stream=None) -> Iterator[None]:
+    """While the block compiles the model: one status line with the elapsed time.
+
+    On a terminal the line updates every second (``compiling the model (...) … 42 s``) and ends
+    as :data:`COMPILED`; otherwise only that final line is printed. ``show=False``: nothing.
+    """
+    stream = sys.stderr if stream is None else stream
+    start = time.monotonic()
+    tty = show and hasattr(stream, "isatty") and stream.isatty()
+    stop = threading.Event()
+
+    def tick() -> None:
+        while True:
+            stream.write(f"\r{COMPILING} … {time.monotonic() - start:.0f} s")
+            stream.flush()
+            if stop.wait(1.0):
+                return
+
+    ticker = threading.Thread(target=tick, name="hcvstr-compile-status", daemon=True)
+    if tty:
+        ticker.start()
+    try:
+        yield
+    except BaseException:
+        if tty:
+            stop.set()
+            ticker.join()
+            stream.write("\n")
+        raise
+    if tty:
+        stop.set()
+        ticker.join()
+    if show:
+        stream.write(("\r\033[K" if tty else "")
+                     + COMPILED.format(time.monotonic() - start) + "\n")
+        stream.flush()
+
+
+def _compile_first(protocol: Protocol, local: bool, show: bool) -> None:
+    """Before a run's bars: compile the model here if numba's cache is cold (local runs only).
+
+    The bars then start with the first episode, and their rate and ETA leave the compilation
+    out; local workers load the compiled code instead of each compiling it. A remote Dask
+    cluster's workers have caches of their own.
+    """
+    if local and compiled_code_is_cold():
+        with compile_status(show):
+            warm_up(protocol)
 
 
 def _cache_dirs() -> list[Path]:
@@ -93,8 +160,10 @@ def compiled_code_is_cold() -> bool:
 
     Cheap (a directory listing): numba keeps one ``rat.<function>-<line>.<python>.nbi`` index
     per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``), and
-    ``hcvstr/__init__.py`` deletes them when a brain-area source changed.
+    :func:`hcvstr._numba_cache.ensure_fresh` (called first) deletes them when a brain-area source
+    changed.
     """
+    ensure_fresh()
     for place in _cache_dirs():
         try:
             if next(place.rglob("rat.*.nbi"), None) is not None:
@@ -191,6 +260,9 @@ def run_cohort(protocol: Protocol, out: Path, *, jobs: int = 1, scheduler: str |
         store = PartStore(out, run_key(protocol), discard_other=force)
         done = store.done()
         todo = [s for s in range(protocol.n_subjects) if s not in done]
+        if todo:
+            _compile_first(protocol, workers is not None or scheduler in (None, "local"),
+                           progress)
         with tqdm(total=protocol.n_subjects, initial=len(done), desc="subjects", unit="rat",
                   position=0, **bars) as subjects, \
                 tqdm(total=protocol.n_subjects * n_ep, initial=len(done) * n_ep,
@@ -243,12 +315,13 @@ def run_protocol(protocol: Protocol | str | Path, *, jobs: int = 1,
         protocol = load_protocol(protocol)
     parts: dict[int, xr.Dataset] = {}
     bars = dict(disable=not progress, file=sys.stderr, dynamic_ncols=True)
-    with _workers(jobs, scheduler) as run_subjects, \
-            tqdm(total=protocol.n_subjects * protocol.n_episodes, desc="episodes", unit="ep",
-                 **bars) as episodes:
-        for subject, ds in run_subjects(protocol, list(range(protocol.n_subjects)),
-                                        episodes.update):
-            parts[subject] = ds
+    with _workers(jobs, scheduler) as run_subjects:
+        _compile_first(protocol, scheduler in (None, "local"), progress)
+        with tqdm(total=protocol.n_subjects * protocol.n_episodes, desc="episodes", unit="ep",
+                  **bars) as episodes:
+            for subject, ds in run_subjects(protocol, list(range(protocol.n_subjects)),
+                                            episodes.update):
+                parts[subject] = ds
     return combine([parts[s] for s in range(protocol.n_subjects)], protocol)
 
 
@@ -263,6 +336,7 @@ def _workers(jobs: int, scheduler: str | None) -> Iterator[Runner]:
     The runner reports each subject's episodes to its ``progress`` callable: live when the
     subjects run in this process, when each subject finishes elsewhere.
     """
+    ensure_fresh()             # here, not in each worker: they start together
     if scheduler is not None:
         with _dask_client(scheduler, jobs) as client:
             yield partial(_on_dask, client)
@@ -305,6 +379,7 @@ def local_workers(jobs: int) -> Iterator[LocalWorkers]:
     ...     for name in ("tmaze_reversal", "tmaze_sweep_vs_nosweep"):
     ...         run_cohort(load_protocol(name), Path(f"{name}.nc"), workers=workers)
     """
+    ensure_fresh()
     pool = _spawn_pool(jobs)
     try:
         yield LocalWorkers(jobs, pool)

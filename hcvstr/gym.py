@@ -1,11 +1,11 @@
 """Gymnasium adapter: any hcvstr grid maze as a ``gymnasium.Env`` (optional extra ``hcvstr[gym]``).
 
-``import hcvstr`` registers ``hcvstr/GridMaze-v0`` (without importing gymnasium: the
-registration happens when gymnasium is imported; ``docs/gym.md``), and so does importing this
-module::
+Importing this module registers ``hcvstr/GridMaze-v0`` (``docs/gym.md``); so does Gymnasium's
+``module:id`` form, ``gymnasium.make("hcvstr.gym:hcvstr/GridMaze-v0", ...)``, with nothing imported
+first::
 
     import gymnasium
-    import hcvstr  # noqa: F401  (registers the environment)
+    import hcvstr.gym  # noqa: F401  (registers the environment)
 
     env = gymnasium.make("hcvstr/GridMaze-v0", layout=MAZE, goal="A", max_steps=200)
     obs, info = env.reset(seed=0)

@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 # hcvstr
+from ._numba_cache import ensure_fresh
 from .dorsal_striatum import (  # noqa: F401  (expected_max_next: the model's expectation)
     expected_max_next,
     initial_values,
@@ -660,6 +661,7 @@ class Hippocampus:
 
     def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
                  silenced: np.ndarray | None = None, model_memory: int = 0):
+        ensure_fresh()        # before any compiled model function runs: no stale cached code
         self.world = world
         self.place_field_sigma = float(place_field_sigma)
         self.model_memory = int(model_memory)

@@ -20,7 +20,7 @@ PACKAGES = {"hcvstr": "hcvstr", "analysis": "hcvstr.analysis", "protocols": "hcv
 #: ``studies`` each count as one floor; inside them only the cycle check applies). ``hcvstr``
 #: is the package itself (``hcvstr/__init__.py``, which re-exports the agent).
 FLOORS = (
-    ("params", "protocols"),
+    ("params", "protocols", "_numba_cache"),
     ("worlds", "_pipeline"),
     ("dorsal_striatum", "ventral_striatum"),
     ("hippocampus",),
