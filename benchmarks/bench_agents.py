@@ -21,13 +21,13 @@ SARSA, Q-learning and Dyna-Q the minimal reference implementation of the same wo
 (:mod:`reference_model_free`), and this checkout once more with
 the ventral striatum lesioned (``no-certainty``: the same decisions, bit for bit, without the
 softmax certainty every decision computes for the dataset's ``certainty_mean``,
-``deliberation_fraction`` and events), which shows what that certainty costs. Targets (issues
-9 and 12): dyna-q ≥ 1,000,000 and vte-dyna-q ≥ 300,000 env-steps/s on an idle core; SARSA and
-Q-learning within 1.5× of the reference, Dyna-Q within 1.1×.
+``deliberation_fraction`` and events), which shows what that certainty costs. Targets (of the
+performance work): dyna-q ≥ 1,000,000 and vte-dyna-q ≥ 300,000 env-steps/s on an idle core;
+SARSA and Q-learning within 1.5× of the reference, Dyna-Q within 1.1×.
 
 **Memory**: a cohort of 40 rats in a 100 × 100 maze (``vte-dyna-q``, the largest state),
-run in a fresh process: the peak resident set size, and the arrays one rat allocates (goal of
-issue 12: < 1 GB).
+run in a fresh process: the peak resident set size, and the arrays one rat allocates (the memory
+target: < 1 GB).
 
 **Scale-out**: the same cohort of rats run by :func:`hcvstr.cohort.run_cohort` on a Dask
 ``LocalCluster`` of 1 and of 2 workers (goal: ≥ 1.8× on 2 cores); the load average is printed

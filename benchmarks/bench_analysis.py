@@ -15,9 +15,10 @@ figure to compare on a shared machine: other jobs stretch the wall time, not the
 With ``--against OLD_TREE`` (e.g. a checkout of the previous commit) the same command of that
 tree runs interleaved with this one's, one repeat each in turn, so both see the same load.
 
-Targets (issue 12): ``analyze`` of the shipped Bett spatial-reversal dataset (20 rats × 300
-trials) under 5 s warm; ``reproduce huang2024 --jobs 2`` under 60 s and ``reproduce all`` under
-75 s on a 2-core machine, warm (numba's on-disk cache filled by an earlier run).
+Targets (the speeds the performance work aimed at): ``analyze`` of the shipped Bett
+spatial-reversal dataset (20 rats × 300 trials) under 5 s warm; ``reproduce huang2024 --jobs 2``
+under 60 s and ``reproduce all`` under 75 s on a 2-core machine, warm (numba's on-disk cache
+filled by an earlier run).
 """
 
 from __future__ import annotations

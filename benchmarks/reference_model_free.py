@@ -1,6 +1,6 @@
 """A minimal reference implementation of hcvstr's SARSA, Q-learning and Dyna-Q, for speed checks.
 
-Issue 12 asks that the model-free presets run within 1.5× (Dyna-Q: 1.1×) of a minimal
+The speed target: the model-free presets run within 1.5× (Dyna-Q: 1.1×) of a minimal
 implementation of *the same work*. This module is that implementation, written from hcvstr's
 documented rules only (``docs/model.md``) and kept deliberately plain: one compiled function per
 block of episodes, the world rules inlined (8 moves, the static corner rule, collisions, the

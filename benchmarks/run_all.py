@@ -18,7 +18,7 @@ In order, each a fresh process of this checkout (and of ``--compare``'s, interle
    (:mod:`bench_analysis`), one repeat each.
 
 Wall and CPU times are printed for each; CPU time is what to compare on a shared machine. The
-issue-12 targets are printed beside the figures they concern.
+speed and memory targets are printed beside the figures they concern.
 """
 
 from __future__ import annotations

@@ -100,13 +100,13 @@ class AgentParams:
     place_field_sigma : float, default=1.0
         Width (standard deviation, in cells) of each place cell's Gaussian field.
     certainty_form, beta_scale, td_scale_rate, td_scale_floor : see the fields
-        The ventral striatum's certainty (issue 9, item 1).
+        The ventral striatum's certainty (revised readings: ``docs/model.md``).
     sweep_terminal, volatility_tau, replay_backup, replay_alpha : see the fields
-        How decisions and replays read the model's news (issue 9, item 2).
+        How decisions and replays read the model's news (revised readings).
     model_memory : see the field
-        How long the transition model remembers (issue 11: worlds whose walls change).
+        How long the transition model remembers (for worlds whose walls change).
     vstr_lesion, vte_measure : see the fields
-        What a ventral-striatum lesion removes, and what counts as VTE (issue 9, item 4).
+        What a ventral-striatum lesion removes, and what counts as VTE (revised readings).
     kappa : float, default=0.001
         Dyna-Q+'s exploration bonus κ (Sutton 1990; Sutton & Barto 2018, §8.3), read by the
         ``dyna-q-plus`` preset only: in planning a modelled reward gains κ·√τ, τ the real steps
@@ -231,10 +231,10 @@ class AgentParams:
 
     @classmethod
     def paper_literal(cls, **changes: Any) -> AgentParams:
-        """The paper-literal reading of every issue-9 mechanism (and the earlier γ = 0.9).
+        """The paper-literal reading of every revised mechanism (and the earlier γ = 0.9).
 
         Each field whose metadata has a ``literal`` value takes it; ``changes`` override.
-        With these settings the loop is bit-identical to hcvstr before issue 9.
+        With these settings the loop is bit-identical to hcvstr before the revision.
         """
         kw = {f.name: f.metadata["literal"] for f in dataclasses.fields(cls)
               if "literal" in f.metadata}
@@ -320,7 +320,7 @@ class Settings(NamedTuple):
     plan_per_step: bool       #: replay n_plan times after every step
     plan_per_episode: bool    #: replay n_plan × steps after every episode
     plan_after_goal: bool     #: ... only after an episode that reached the goal
-    # -- issue 9: how certainty is read and how decisions read the model's news -----------------
+    # -- revised readings: how certainty is read and how decisions read the model's news -------
     cert_form: int            #: certainty_form: 0 margin p1 − p2, 1 entropy
     beta_td: bool             #: beta_scale == "td": β_eff = β / max(ū, κ·ρ̄)
     scale_rate: float         #: η, rate of the running means ū, ρ̄ and m̄_T
@@ -333,7 +333,7 @@ class Settings(NamedTuple):
     read_sweep: bool          #: decisions read the sweep (False: VStr lesion, "evaluation")
     certain_greedy: bool      #: certain_choice == "greedy": commit to the best branch
     vte_sweep: bool           #: vte_measure == "sweep": VTE only with a sweep beyond depth 1
-    # -- issue 11: Dyna-Q+ (defaults: off, so that callers building Settings need not know) -------
+    # -- changing worlds: Dyna-Q+ (defaults: off, so callers building Settings need not know) --
     model_memory: int = 0     #: M, the counts' memory (0: unbounded; hcvstr.hippocampus.forget)
     dyna_plus: bool = False   #: Dyna-Q+ planning: κ·√τ bonus, untried actions of visited states
     kappa: float = 0.0        #: κ of the Dyna-Q+ bonus (reward/√step)

@@ -302,7 +302,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps replays
     follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
 
-    Issue 9's mechanisms, each gated here on a :class:`~hcvstr.params.Settings` flag so that a
+    Revised mechanisms, each gated here on a :class:`~hcvstr.params.Settings` flag so that a
     preset or reading that does not use one does no work for it: the softmax's β is divided by
     the running TD-error scale when ``st.beta_td``
     (:func:`~hcvstr.ventral_striatum.effective_beta`; the scales follow every real update,
@@ -310,7 +310,7 @@ def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goa
     mean terminal reward are tracked (:func:`~hcvstr.hippocampus.volatility_update`) and terminal
     beliefs regress toward it; ``st.full_backup`` replays full model backups
     (:func:`~hcvstr.hippocampus.replay_full`) at ``st.replay_alpha``. Dyna-Q+ (``st.dyna_plus``,
-    issue 11) keeps the untried actions of visited states in the experience store
+    for changing walls) keeps the untried actions of visited states in the experience store
     (:func:`~hcvstr.hippocampus.store_untried`) and replays with its bonus
     (:func:`~hcvstr.hippocampus.replay_plus`); its clock is the volatility clock.
 
@@ -775,7 +775,7 @@ class Rat:
         # volatility tracked, so that a model-free rat does no work for it
         self.reads_model = self.sweeping or self.plan_per_step or self.plan_per_episode \
             or self.plan_after_goal
-        # Dyna-Q+ (issue 11): only a rat that replays has a bonus to add
+        # Dyna-Q+: only a rat that replays has a bonus to add
         self.dyna_plus = pre.exploration_bonus and (self.plan_per_step or self.plan_per_episode
                                                     or self.plan_after_goal)
         # the presets written into hcvstr.habit_loop, without a sweep and with habit values:

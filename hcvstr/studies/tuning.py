@@ -6,7 +6,7 @@ seeds that are not the shipped protocols' (those are kept for the evaluation in
 ``hcvstr reproduce``). Each task is a small cousin of a shipped experiment:
 
 ====================  ===========================================  ==========================
-task                  targets (what the papers and issue 9 ask)    shipped protocol
+task                  targets (what the papers and the revision ask)  shipped protocol
 ====================  ===========================================  ==========================
 ``tmaze``             after 20 trials the sweeping rat's path      tmaze_sweep_vs_nosweep
                       fluctuates less than the no-sweep rat's
@@ -34,7 +34,7 @@ broken by the summed margins. Each task is a protocol file, ``hcvstr/studies/tun
 ``python -m hcvstr.studies.tuning search`` for the grid search and
 ``python -m hcvstr.studies.tuning check`` to rerun the best points at a second seed
 (:data:`CHECK_SEED`), and ``python -m hcvstr.studies.tuning sensitivity`` for the table of how
-each headline result moves when each parameter is halved or doubled, or each issue-9 mechanism
+each headline result moves when each parameter is halved or doubled, or each revised mechanism
 set to its paper-literal reading; ``docs/reproduction.md`` records all three.
 """
 
@@ -218,11 +218,11 @@ def _every_baseline_reaches(m: Mapping[str, float], task: str) -> tuple[bool, fl
 def _targets(m: Mapping[str, float]) -> dict[str, tuple[bool, float]]:
     """Each target: (met, margin). The rules are fixed here, before any search.
 
-    The targets of issue 9 (every baseline reaches the goal, reversals relearned, sweeps shorten
-    with certainty) were added before the search of the issue-9 mechanisms was run; the
-    earlier ones are kept, with "at least 90 % of rats find the new goal" now the issue's rule
+    The revision's targets (every baseline reaches the goal, reversals relearned, sweeps shorten
+    with certainty) were added before the search of the revised mechanisms was run; the
+    earlier ones are kept, with "at least 90 % of rats find the new goal" now the revision's rule
     (the goal reached in each of the last 10 trials) and the serial task's "above chance"
-    raised to the issue's 0.6.
+    raised to the revision's 0.6.
     """
     pre, post = m["serial_vte_pre_sham"], m["serial_vte_post_sham"]
     rec = min(m["reversal_depth_recovery"], m["reversal_cert_recovery"])
@@ -324,7 +324,7 @@ def _evaluate_all(points: list[dict], seeds: list[int | None] | None = None, job
     return [done[k] for k in keys]
 
 
-#: The grid searched (the other parameters stay at their documented defaults): the issue-9-era
+#: The grid searched (the other parameters stay at their documented defaults): the revision's
 #: parameters with a scale, centred on the defaults of the search (γ 0.97, β 1, τ_vol 100; β is
 #: 0.5 since, chosen from the sensitivity table and the seed-778 check). Sized for a
 #: shared 2-core machine (one evaluation is about 35 s of one core): ``replay_alpha`` and the
