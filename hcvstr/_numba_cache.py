@@ -20,11 +20,16 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-__all__ = ["SOURCES", "PACKAGE_DIR", "source_digest", "purge_if_stale", "ensure_fresh"]
+__all__ = ["SOURCES", "LOOPS", "PACKAGE_DIR", "source_digest", "purge_if_stale", "ensure_fresh"]
 
 #: The modules whose code the compiled functions contain (directly or inlined).
 SOURCES = ("worlds.py", "hippocampus.py", "ventral_striatum.py", "dorsal_striatum.py",
            "habit_loop.py", "_pipeline.py", "rat.py")
+
+#: The compiled episode loops (``module.function``), the last functions a run compiles: their
+#: cache entries tell a warm cache (``hcvstr.cohort.compiled_code_is_cold``); a test checks
+#: that each is a cached numba function.
+LOOPS = ("rat.run_block", "habit_loop.run_block_cached")
 
 #: The installed package's folder (numba's in-tree cache is its ``__pycache__``).
 PACKAGE_DIR = Path(__file__).resolve().parent

@@ -41,7 +41,7 @@ import xarray as xr
 from tqdm import tqdm
 
 # hcvstr
-from ._numba_cache import ensure_fresh
+from ._numba_cache import LOOPS, ensure_fresh
 from .dataset import PartStore, combine, run_key, subject_dataset, write_atomic
 from .params import ConfigError
 from .protocol import Protocol
@@ -156,21 +156,22 @@ def _cache_dirs() -> list[Path]:
 
 
 def compiled_code_is_cold() -> bool:
-    """Whether the next run must compile the model: numba has no cache of ``hcvstr/rat.py``.
+    """Whether the next run must compile the model: numba has not cached every episode loop.
 
-    Cheap (a directory listing): numba keeps one ``rat.<function>-<line>.<python>.nbi`` index
-    per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``), and
-    :func:`hcvstr._numba_cache.ensure_fresh` (called first) deletes them when a brain-area source
-    changed.
+    Cheap (a directory listing): numba keeps one ``<module>.<function>-<line>.<python>.nbi``
+    index per compiled function in ``hcvstr/__pycache__`` (or under ``NUMBA_CACHE_DIR``); the
+    cache is warm when each of :data:`hcvstr._numba_cache.LOOPS` has one (a half-finished
+    compilation leaves some), and :func:`hcvstr._numba_cache.ensure_fresh` (called first)
+    deletes them all when a compiled source changed.
     """
     ensure_fresh()
+    missing = set(LOOPS)
     for place in _cache_dirs():
         try:
-            if next(place.rglob("rat.*.nbi"), None) is not None:
-                return False
+            missing -= {f for f in missing if next(place.rglob(f"{f}-*.nbi"), None) is not None}
         except OSError:
             continue
-    return True
+    return bool(missing)
 
 
 def check_output(out: Path, *, force: bool) -> None:

@@ -65,6 +65,8 @@ def test_a_cold_cache_is_compiled_first_with_one_line_before_the_bars(tmp_path, 
     assert main(["run", str(mini), "-o", str(tmp_path / "b.nc"), "--quiet"]) == 0
     assert "compil" not in capsys.readouterr().err
     (cache / "rat.run_block-409.py311.nbi").write_text("")
+    assert cohort.compiled_code_is_cold()          # a half-finished compilation: still cold
+    (cache / "habit_loop.run_block_cached-234.py311.nbi").write_text("")
     assert not cohort.compiled_code_is_cold()
     assert main(["run", str(mini), "-o", str(tmp_path / "c.nc")]) == 0
     assert "compil" not in capsys.readouterr().err
@@ -86,7 +88,7 @@ def test_on_a_terminal_the_compile_line_updates_with_the_elapsed_seconds():
     out = _Terminal()
     with pytest.raises(KeyboardInterrupt), cohort.compile_status(True, out):
         raise KeyboardInterrupt                   # Ctrl-C while compiling: the line is ended
-    assert out.getvalue().endswith(" s\n") and "compiled" not in out.getvalue()
+    assert out.getvalue().endswith(" s\n") and "compiled the model" not in out.getvalue()
     out = _Terminal()
     with cohort.compile_status(False, out):
         pass

@@ -166,3 +166,15 @@ def test_the_purge_runs_when_the_first_brain_is_built_once_per_process(tmp_path,
     (pkg / "ventral_striatum.py").write_text("# edited\n")
     assert cohort.compiled_code_is_cold()                  # the CLI's check purges first
     assert not cached.exists()
+
+
+def test_the_loops_that_tell_a_warm_cache_are_the_cached_compiled_loops():
+    import importlib
+
+    from hcvstr import _numba_cache
+
+    for name in _numba_cache.LOOPS:
+        module, function = name.split(".")
+        f = getattr(importlib.import_module(f"hcvstr.{module}"), function)
+        assert f.__module__ == f"hcvstr.{module}" and f._cache is not None, name
+        assert type(f._cache).__name__ == "FunctionCache", name      # cache=True
