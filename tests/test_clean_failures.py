@@ -121,12 +121,16 @@ def _ctrl_c_once_a_part_exists(p, where, pattern=""):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("jobs", ["1", "2"])
-def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
+@pytest.mark.parametrize("where", [["--jobs", "1"], ["--jobs", "2"],
+                                   ["--jobs", "2", "--scheduler", "local"]],
+                         ids=["jobs1", "jobs2", "dask"])
+def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, where):
+    if "--scheduler" in where:
+        pytest.importorskip("dask.distributed")
     out = tmp_path / "run.nc"
     parts = tmp_path / "run.nc.parts"
     p = subprocess.Popen([sys.executable, "-m", "hcvstr", "run", "huang2024_static", "-o",
-                          str(out), "--quiet", "--jobs", jobs], cwd=ROOT,
+                          str(out), "--quiet", *where], cwd=ROOT,
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     err, elapsed = _ctrl_c_once_a_part_exists(p, parts)
@@ -136,6 +140,20 @@ def test_ctrl_c_returns_within_2_s_keeping_finished_subjects(tmp_path, jobs):
     assert elapsed < 2.0, elapsed
     assert "Traceback" not in err and "interrupted" in err
     assert list(parts.glob("subject-*.npz")) and not out.exists()
+    _assert_no_process_left(p)
+
+
+def _assert_no_process_left(p, within=3.0):
+    """No process of the run's group (workers, a Dask cluster, a lane) still runs."""
+    deadline = time.monotonic() + within          # zombies aside
+    while time.monotonic() < deadline:
+        ps = subprocess.run(["ps", "-o", "stat=,cmd=", "-g", str(p.pid)], capture_output=True,
+                            text=True).stdout.splitlines()
+        alive = [line for line in ps if not line.lstrip().startswith("Z")]
+        if not alive:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"processes of the run still alive: {alive}")
 
 
 @pytest.mark.slow
@@ -149,12 +167,4 @@ def test_ctrl_c_stops_reproduce_and_its_shared_workers_within_2_s(tmp_path):
     assert p.returncode in (130, -signal.SIGINT), err
     assert elapsed < 2.0, elapsed
     assert "Traceback" not in err and "interrupted" in err
-    deadline = time.monotonic() + 3.0          # the workers and the lane go too (zombies aside)
-    while time.monotonic() < deadline:
-        ps = subprocess.run(["ps", "-o", "stat=,cmd=", "-g", str(p.pid)], capture_output=True,
-                            text=True).stdout.splitlines()
-        alive = [line for line in ps if not line.lstrip().startswith("Z")]
-        if not alive:
-            break
-        time.sleep(0.1)
-    assert not alive, f"processes of the run still alive: {alive}"
+    _assert_no_process_left(p)                 # the workers and the lane go too

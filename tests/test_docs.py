@@ -30,3 +30,18 @@ def test_model_doc_lists_every_preset():
     for name in PRESETS:
         assert f"| `{name}` |" in text
 
+
+def test_ci_runs_exactly_the_readmes_test_command(root):
+    """CI calls the README's command; both record the slowest tests (--durations)."""
+    import re
+
+    readme = (root / "README.md").read_text()
+    m = re.search(r'pip install -e "\.\[test\]" && (python -m pytest[^#\n]*?)\s*(#|\n)', readme)
+    assert m, "README.md: no `pip install -e \".[test]\" && python -m pytest ...` line"
+    command = m.group(1).strip()
+    ci = [line.strip() for line in (root / ".ci" / "run").read_text().splitlines()
+          if line.strip().startswith("python -m pytest")]
+    assert ci == [command], (ci, command)
+    assert "--durations=15" in command
+    ci_text = (root / ".ci" / "run").read_text()
+    assert "-m venv" in ci_text and "ruff check ." in ci_text

@@ -1,13 +1,14 @@
 """A built wheel works anywhere: it holds the protocols and the analysis under ``hcvstr``.
 
 Builds the wheel from a copy of the sources (the checkout stays clean), installs it into a fresh
-virtual environment (``--system-site-packages --no-deps``: offline and quick) and runs the
-console script from another directory.
+virtual environment (``--no-deps``: offline and quick) that sees the running environment's
+packages, and runs the console script from another directory.
 """
 
 import importlib.util
 import os
 import shutil
+import site
 import subprocess
 import sys
 import zipfile
@@ -58,8 +59,20 @@ def wheel(tmp_path_factory):
 @pytest.fixture(scope="module")
 def venv(wheel, tmp_path_factory):
     env_dir = tmp_path_factory.mktemp("venv")
-    _run([sys.executable, "-m", "venv", "--system-site-packages", env_dir], cwd=env_dir)
+    _run([sys.executable, "-m", "venv", env_dir], cwd=env_dir)
     bindir = env_dir / ("Scripts" if os.name == "nt" else "bin")
+    # the dependencies come from the environment running the tests. `venv
+    # --system-site-packages` would not do: run inside a virtual environment, it exposes the
+    # base interpreter's site-packages, not this environment's (numba missing, say). A .pth
+    # file in the new environment appends this one's site directories to its path instead,
+    # after its own site-packages, where the wheel goes.
+    inner = _run([bindir / "python", "-c",
+                  "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                 cwd=env_dir).stdout.strip()
+    outer = [*site.getsitepackages(),
+             *([site.getusersitepackages()] if site.ENABLE_USER_SITE else [])]
+    (Path(inner) / "_hcvstr_test_outer_env.pth").write_text(
+        "".join(f"{d}\n" for d in outer if Path(d).is_dir()))
     # --ignore-installed: an hcvstr of the base environment (e.g. an editable checkout) must not
     # stand in for the wheel
     _run([bindir / "python", "-m", "pip", "install", "--no-deps", "--no-index",

@@ -75,29 +75,36 @@ def test_action_geometry():
         assert DX[REVERSE[a]] == -DX[a] and DY[REVERSE[a]] == -DY[a]
 
 
-@pytest.mark.parametrize("pattern", list(itertools.product([False, True], repeat=8)))
-def test_corner_rule_on_every_neighbour_pattern(pattern):
-    """A diagonal is choosable iff both orthogonal cells it passes are free; orthogonals always."""
-    rows = [list("#####") for _ in range(5)]
-    for y in range(1, 4):
-        for x in range(1, 4):
-            rows[y][x] = "."
-    rows[2][2] = "S"
-    blocked = {}
-    for a, b in enumerate(pattern):
-        x, y = 2 + DX[a], 2 + DY[a]
-        blocked[(int(x), int(y))] = b
-        if b:
-            rows[y][x] = "#"
-    world = GridWorld("\n".join("".join(r) for r in rows))
-    mask = world.choosable_cell[world.start_cell]
-    for a in range(8):
-        dx, dy = int(DX[a]), int(DY[a])
-        if dx and dy:
-            expected = not blocked[(2 + dx, 2)] and not blocked[(2, 2 + dy)]
-        else:
-            expected = True
-        assert mask[a] == expected, (ACTIONS[a], pattern)
+def test_corner_rule_on_every_neighbour_pattern():
+    """A diagonal is choosable iff both orthogonal cells it passes are free; orthogonals always.
+
+    All 256 patterns of blocked neighbours in one test (one pytest item, not 256: the suite's
+    item count stays readable and the per-item overhead goes).
+    """
+    wrong = []
+    for pattern in itertools.product([False, True], repeat=8):
+        rows = [list("#####") for _ in range(5)]
+        for y in range(1, 4):
+            for x in range(1, 4):
+                rows[y][x] = "."
+        rows[2][2] = "S"
+        blocked = {}
+        for a, b in enumerate(pattern):
+            x, y = 2 + DX[a], 2 + DY[a]
+            blocked[(int(x), int(y))] = b
+            if b:
+                rows[y][x] = "#"
+        world = GridWorld("\n".join("".join(r) for r in rows))
+        mask = world.choosable_cell[world.start_cell]
+        for a in range(8):
+            dx, dy = int(DX[a]), int(DY[a])
+            if dx and dy:
+                expected = not blocked[(2 + dx, 2)] and not blocked[(2, 2 + dy)]
+            else:
+                expected = True
+            if mask[a] != expected:
+                wrong.append((ACTIONS[a], pattern))
+    assert not wrong, wrong[:5]
 
 
 def test_collision_keeps_the_robot_in_place_and_costs_r_obs():
