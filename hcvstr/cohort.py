@@ -504,9 +504,24 @@ def _dask_client(scheduler: str, jobs: int):
         raise ConfigError("--scheduler: needs dask.distributed, which is not installed "
                           "(pip install 'hcvstr[dask]')") from None
     if scheduler == "local":
-        with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None,
-                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-            yield client
+        # the workers start with Ctrl-C ignored (it is this process's to handle: it closes the
+        # cluster), as the local pool's do; ignored signals stay ignored in a spawned process.
+        # CRITICAL: as the cluster goes, its workers would log each failed heartbeat; a task's
+        # error still reaches the client as its exception
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None,
+                                   silence_logs=logging.CRITICAL)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        with cluster, Client(cluster) as client:
+            try:
+                yield client
+            except BaseException:      # closing the cluster takes seconds: a second Ctrl-C
+                exit_at_next_interrupt()   # leaves at once (its workers follow their parent)
+                raise
         return
     try:
         client = Client(scheduler, timeout="10s")
