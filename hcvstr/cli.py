@@ -8,7 +8,8 @@
     hcvstr list
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
-    hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR] [--jobs N] [--quick] [--force]
+    hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR | --update-committed]
+                     [--allow-dirty] [--check] [--jobs N] [--quick] [--force]
 
 ``PROTOCOL`` is a path or the name of a shipped protocol (``hcvstr list``). Bad input of any kind
 prints one line on stderr naming the file or option, the key and what was expected, and exits
@@ -114,8 +115,17 @@ def _parser() -> argparse.ArgumentParser:
                      choices=("huang2024", "bett2012", "tolman1930", "all"),
                      help="huang2024, bett2012, tolman1930 or all")
     rep.add_argument("-o", "--output", metavar="DIR", type=Path,
-                     help="output directory (default: reproduction/, with --quick "
+                     help="output directory (default: reproduction-run/, with --quick "
                           "reproduction-quick/)")
+    rep.add_argument("--update-committed", action="store_true",
+                     help="write the checkout's committed reproduction/ (refused from a "
+                          "modified checkout)")
+    rep.add_argument("--allow-dirty", action="store_true",
+                     help="with --update-committed: allow a modified checkout (an experiment; "
+                          "run.json says so)")
+    rep.add_argument("--check", action="store_true",
+                     help="after the run, compare its tables with the committed ones: verdicts "
+                          "identical, numbers within a relative 1e-6; exit 1 if not")
     rep.add_argument("--jobs", type=_count(1), default=2, metavar="N",
                      help="local processes for the runs (default: 2)")
     rep.add_argument("--quick", action="store_true",
@@ -285,8 +295,36 @@ def _reproduce(args: argparse.Namespace) -> int:
     except ImportError as err:
         raise ConfigError(f"hcvstr reproduce: the analysis layer is not available ({err})"
                           ) from None
-    out = args.output or Path("reproduction-quick" if args.quick else "reproduction")
+    from hcvstr.studies.runner import DEFAULT_OUTPUT, committed_dir
+
+    reference = committed_dir()
+    if args.update_committed:
+        if args.output is not None:
+            raise ConfigError("hcvstr reproduce: --update-committed writes the checkout's "
+                              "reproduction/; give it or -o DIR, not both")
+        if reference is None:
+            raise ConfigError("hcvstr reproduce --update-committed: hcvstr is not running from "
+                              "a git checkout, so there is no committed reproduction/ to update")
+        out = reference
+    else:
+        out = args.output or Path("reproduction-quick" if args.quick else DEFAULT_OUTPUT)
     papers = paper_names(args.paper)
+    committed = None
+    if args.check:
+        from hcvstr.studies.check import load_committed
+
+        if args.quick:
+            raise ConfigError("hcvstr reproduce --check: a --quick run cannot be compared with "
+                              "the committed full-size tables; drop --quick")
+        if reference is None or not reference.is_dir():
+            raise ConfigError("hcvstr reproduce --check: no committed reproduction/ to compare "
+                              "with (hcvstr is not running from a checkout)")
+        committed = load_committed(reference, papers)     # before the run may overwrite them
+    from hcvstr.studies import runner
+
+    # refused before anything is printed or compiled (reproduce() checks again)
+    runner.check_reference_run(out, runner.environment(), quick=args.quick,
+                               allow_dirty=args.allow_dirty)
     started = time.perf_counter()
 
     def say(line: str) -> None:
@@ -298,7 +336,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         say(COMPILING)
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
-                            progress=say)
+                            progress=say, allow_dirty=args.allow_dirty)
     except KeyboardInterrupt:
         from .cohort import exit_at_next_interrupt
 
@@ -324,7 +362,15 @@ def _reproduce(args: argparse.Namespace) -> int:
           " s (this process and its workers)")
     for line in failed:
         print(f"report step failed: {line}", file=sys.stderr)
-    return EXIT_FAILED if failed else EXIT_OK
+    mismatch = False
+    if committed is not None:
+        from hcvstr.studies.check import compare_paper, format_differences, summary_line
+
+        diffs = [d for p in papers for d in compare_paper(p, committed[p], out)]
+        print(format_differences(diffs))
+        print(f"check against the committed {reference}/: {summary_line(diffs)}")
+        mismatch = bool(diffs)
+    return EXIT_FAILED if failed or mismatch else EXIT_OK
 
 
 def _json(path: Path) -> dict:

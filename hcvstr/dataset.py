@@ -31,6 +31,7 @@ import xarray as xr
 from . import __version__
 from .params import ConfigError
 from .protocol import Protocol
+from .provenance import dataset_attrs
 from .rat import History
 from .task import AREAS, SubjectRun
 from .worlds import ACTIONS, move_actions
@@ -360,6 +361,7 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
     }
     if protocol.moves != 8:                 # absent: 8 (as in every dataset before the key)
         attrs["moves"] = protocol.moves
+    attrs.update(dataset_attrs())           # versions, CPU, platform, git state (provenance)
     return _build(protocol, cols, attrs)
 
 

@@ -25,10 +25,15 @@ What is particular to a paper (its protocols, key and extra figures, extra table
 :mod:`hcvstr.studies.reproduction_tables` from the CSV and JSON files alone, so they can be
 regenerated after a new run.
 
+The committed reference tables live in the checkout's ``reproduction/`` (:func:`committed_dir`);
+a run writes there only when asked to (``hcvstr reproduce --update-committed``), and not from a
+checkout whose code differs from its commit (:func:`check_reference_run`). Any other output
+directory is an experiment; :mod:`hcvstr.studies.check` compares one with the committed tables.
+
 Examples
 --------
->>> reproduce(["huang2024"], "reproduction", jobs=2)  # doctest: +SKIP
-{'huang2024': PosixPath('reproduction/huang2024/summary.md')}
+>>> reproduce(["huang2024"], "reproduction-run", jobs=2)  # doctest: +SKIP
+{'huang2024': PosixPath('reproduction-run/huang2024/summary.md')}
 """
 
 from __future__ import annotations
@@ -39,7 +44,6 @@ import json
 import multiprocessing
 import os
 import signal
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -60,6 +64,7 @@ from hcvstr.analysis.measures import trial_table
 from hcvstr.analysis.report import write_report
 from hcvstr.cohort import LocalWorkers, check_output, local_workers, run_cohort
 from hcvstr.protocol import Protocol, load_protocol
+from hcvstr.provenance import checkout_root, environment
 
 from . import Paper, bett2012, huang2024, scoring, tolman1930
 from .huang2024 import FINAL_EPISODES
@@ -69,7 +74,10 @@ __all__ = [
     "PAPER_NAMES",
     "QUICK_SUBJECTS",
     "QUICK_SCALE",
+    "DEFAULT_OUTPUT",
     "Paper",
+    "check_reference_run",
+    "committed_dir",
     "paper_names",
     "reproduce",
 ]
@@ -79,6 +87,10 @@ PAPERS: dict[str, Paper] = {p.name: p for p in (huang2024.PAPER, bett2012.PAPER,
                                                  tolman1930.PAPER)}
 #: The names ``hcvstr reproduce`` accepts (``all``: every paper).
 PAPER_NAMES = (*PAPERS, "all")
+
+#: Where ``hcvstr reproduce`` writes by default (relative to the working directory; git-ignored
+#: in a checkout): never the committed ``reproduction/``.
+DEFAULT_OUTPUT = "reproduction-run"
 
 #: ``--quick``: subjects per group and episode scale of the shortened runs.
 QUICK_SUBJECTS = 3
@@ -119,18 +131,49 @@ def _small_png(src: Path, dst: Path) -> None:
 # The run
 # ----------------------------------------------------------------------------------------------
 
-def _git_commit() -> tuple[str, bool | None]:
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=root, capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "", None
-    if head.returncode != 0:
-        return "", None
-    return head.stdout.strip(), bool(dirty.stdout.strip())
+def committed_dir() -> Path | None:
+    """The checkout's ``reproduction/``, whose tables are committed (None outside a checkout)."""
+    root = checkout_root()
+    return None if root is None else root / "reproduction"
+
+
+def _is_committed(out: Path) -> bool:
+    ref = committed_dir()
+    return ref is not None and out.resolve() == ref.resolve()
+
+
+def check_reference_run(out: str | Path, env: dict, *, quick: bool = False,
+                        allow_dirty: bool = False) -> None:
+    """Refuse to write the committed tables from code that is not a commit.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output directory of the run.
+    env : dict
+        :func:`hcvstr.provenance.environment` of this process.
+    quick, allow_dirty : bool
+        A quick run never writes the committed tables; ``allow_dirty`` (``--allow-dirty``)
+        lets an experiment from a modified checkout write them (``run.json`` then says
+        ``git_dirty: true``).
+
+    Raises
+    ------
+    ConfigError
+        When ``out`` is the checkout's ``reproduction/`` and the run is quick, or the
+        checkout's code differs from its commit (or git cannot tell) without ``allow_dirty``.
+    """
+    if not _is_committed(Path(out)):
+        return
+    if quick:
+        raise ConfigError(f"{out}: a --quick run cannot replace the committed reference tables; "
+                          "give another -o DIR (default reproduction-quick/)")
+    if env.get("git_dirty") is not False and not allow_dirty:
+        what = ("git cannot tell whether the checkout is modified" if env.get("git_dirty") is None
+                else "the checkout has changes not committed (" +
+                ", ".join(env.get("git_changes", [])[:5]) + ")")
+        raise ConfigError(f"{out}: the committed reference run must be made from a commit, but "
+                          f"{what}; commit them, or add --allow-dirty for an experiment")
 
 
 def _clear_report(out: Path) -> None:
@@ -150,7 +193,7 @@ def _plan(papers: Sequence[str], out: Path, quick: bool, force: bool
     """Load every protocol and check every output before anything runs."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: is a file; expected a directory for the reproduction "
-                          "(e.g. -o reproduction)")
+                          "(e.g. -o reproduction-run)")
     plan = {}
     for name in papers:
         items = []
@@ -298,17 +341,19 @@ class _PaperRun:
     analyses: list[Future | _Analysis] = field(default_factory=list)
 
 
-def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jobs: int = 2,
+def reproduce(papers: Iterable[str], out_dir: str | Path = DEFAULT_OUTPUT, *, jobs: int = 2,
               quick: bool = False, force: bool = False, bars: bool | None = None,
-              progress: Callable[[str], object] = print) -> dict[str, Path]:
+              progress: Callable[[str], object] = print,
+              allow_dirty: bool = False) -> dict[str, Path]:
     """Run, analyse and summarise the shipped protocols of each paper.
 
     Parameters
     ----------
     papers : iterable of str
         Names from :data:`PAPERS`.
-    out_dir : str or Path, default="reproduction"
-        The output directory; each paper writes ``<out_dir>/<paper>/``.
+    out_dir : str or Path, default=DEFAULT_OUTPUT
+        The output directory; each paper writes ``<out_dir>/<paper>/``. The checkout's
+        committed ``reproduction/`` only from a clean checkout (:func:`check_reference_run`).
     jobs : int, default=2
         Local processes for the cohort runs (:func:`hcvstr.cohort.run_cohort`) and for each
         report's steps (:func:`~hcvstr.analysis.report.write_report`). With more than one,
@@ -323,6 +368,8 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
         The cohort runner's progress bars (default: when stderr is a terminal).
     progress : callable, default=print
         Called with one line per protocol and step.
+    allow_dirty : bool, default=False
+        Let a modified checkout write the committed ``reproduction/`` (an experiment).
 
     Returns
     -------
@@ -332,8 +379,9 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
     Raises
     ------
     ConfigError
-        For an unknown paper, an output that exists without ``force``, or an output directory
-        that is a file; nothing is written then.
+        For an unknown paper, an output that exists without ``force``, an output directory
+        that is a file, or the committed ``reproduction/`` from a modified checkout; nothing is
+        written then.
 
     Notes
     -----
@@ -341,15 +389,19 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
     time (``run_cpu_s``, ``analysis_cpu_s``: user + system of every process that did the work,
     workers included, and per report step ``analysis_step_cpu_s``), and per paper ``wall_s``
     (from its start until its last analysis finished, plus its summary) and ``cpu_s``. CPU time
-    is what to compare across runs on a shared machine.
+    is what to compare across runs on a shared machine. It also records where the run was
+    made: :func:`hcvstr.provenance.environment` (hcvstr's, Python's and the libraries' versions,
+    the CPU model, the platform and C library, the git commit and whether the checkout was
+    modified).
     """
     names = list(papers)
     for n in names:
         paper_names(n)
     out = Path(out_dir)
+    env = environment()
+    check_reference_run(out, env, quick=quick, allow_dirty=allow_dirty)
     plan = _plan(names, out, quick, force)
     bars = sys.stderr.isatty() if bars is None else bars
-    commit, dirty = _git_commit()
     lane = _lane(jobs, progress)
     written: dict[str, Path] = {}
     try:
@@ -360,10 +412,9 @@ def reproduce(papers: Iterable[str], out_dir: str | Path = "reproduction", *, jo
                                        workers, progress))
                 while todo and _ready(todo[0]):      # summarise each paper once it is done
                     pr = todo.pop(0)
-                    written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty,
-                                                     progress)
+                    written[pr.name] = _finish_paper(pr, out, jobs, quick, env, progress)
         for pr in todo:
-            written[pr.name] = _finish_paper(pr, out, jobs, quick, commit, dirty, progress)
+            written[pr.name] = _finish_paper(pr, out, jobs, quick, env, progress)
     except BaseException:
         if lane is not None:
             _stop(lane)
@@ -435,8 +486,8 @@ def _work(protocol: Protocol) -> int:
     return protocol.n_subjects * protocol.n_episodes * protocol.rewards.max_steps
 
 
-def _finish_paper(pr: _PaperRun, out: Path, jobs: int, quick: bool, commit: str,
-                  dirty: bool | None, progress: Callable[[str], object]) -> Path:
+def _finish_paper(pr: _PaperRun, out: Path, jobs: int, quick: bool, env: dict,
+                  progress: Callable[[str], object]) -> Path:
     """Wait for the paper's analyses; write scorecard.csv, its tables, run.json, summary.md."""
     from .reproduction_tables import render_summary
 
@@ -464,10 +515,13 @@ def _finish_paper(pr: _PaperRun, out: Path, jobs: int, quick: bool, commit: str,
     meta = dict(paper=name, citation=paper.citation, quick=quick,
                 quick_subjects=QUICK_SUBJECTS if quick else None,
                 quick_scale=QUICK_SCALE if quick else None, jobs=jobs,
-                hcvstr_version=__version__, git_commit=commit, git_dirty=dirty,
+                hcvstr_version=__version__, git_commit=env["git_commit"],
+                git_dirty=env["git_dirty"], git_changes=env["git_changes"],
                 created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 cpu_count=os.cpu_count(), load_average_at_start=pr.load,
-                python=sys.version.split()[0],
+                python=env["python"], python_implementation=env["python_implementation"],
+                versions=env["versions"], cpu_model=env["cpu_model"], machine=env["machine"],
+                platform=env["platform"], libc=env["libc"],
                 final_episodes=FINAL_EPISODES, protocols=runs)
     summary = pdir / "summary.md"
     done = max([pr.started, *(a.finished for a in results)])
