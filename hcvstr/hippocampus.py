@@ -43,6 +43,7 @@ from .dorsal_striatum import (  # noqa: F401  (expected_max_next: the model's ex
     td_update,
 )
 from .params import Settings
+from .portable_math import exp
 from .ventral_striatum import (
     CERT_ENTROPY,
     CERT_MARGIN,
@@ -228,7 +229,7 @@ def belief(r, s, a, last_seen, vol, tau):
     """:func:`terminal_belief` of a terminal outcome of (s, a) whose last reward was ``r``."""
     if tau <= 0.0 or vol[2] == 0.0:
         return r
-    w = 1.0 - np.exp(-(vol[0] - last_seen[s, a]) / tau)
+    w = 1.0 - exp(-(vol[0] - last_seen[s, a]) / tau)
     return r + w * (vol[1] - r)
 
 

@@ -14,12 +14,12 @@ is then NaN and the sweep always runs to ``max_depth`` (see :mod:`hcvstr.rat`).
 
 from __future__ import annotations
 
-# basic
-import math
-
 # framework
 import numpy as np
 from numba import njit
+
+# local
+from .portable_math import exp, log, log_reference
 
 __all__ = [
     "CERT_MARGIN",
@@ -36,8 +36,8 @@ __all__ = [
 
 #: Certainty forms: p1 − p2 (the paper's) or 1 − H(p)/log n (tie-robust).
 CERT_MARGIN, CERT_ENTROPY = 0, 1
-#: log n for n branches (n ≤ 8), as ``np.log(n)`` gives it in compiled code (libm's log).
-_LOG_N = np.array([math.log(n) if n > 0 else 0.0 for n in range(9)])
+#: log n for n branches (n ≤ 8), as :func:`~hcvstr.portable_math.log` gives it in compiled code.
+_LOG_N = np.array([log_reference(n) if n > 0 else 0.0 for n in range(9)])
 
 
 @njit(cache=True, inline="always")
@@ -117,9 +117,9 @@ def certainty(values, valid, beta, form):
                     continue
                 if v != pv:
                     pv = v
-                    pe = np.exp(beta * (v - m1))
+                    pe = exp(beta * (v - m1))
                 z += pe
-        return (1.0 - np.exp(beta * (m2 - m1))) / z
+        return (1.0 - exp(beta * (m2 - m1))) / z
     # H = log z − β·Σ p_i (v_i − m1), with p_i = exp(β(v_i − m1)) / z; one exp per branch
     acc = 0.0
     pv = np.nan
@@ -134,12 +134,12 @@ def certainty(values, valid, beta, form):
             if v != pv:
                 pv = v
                 px = beta * (v - m1)
-                pe = 0.0 if fast and px < -746.0 else np.exp(px)
+                pe = 0.0 if fast and px < -746.0 else exp(px)
             z += pe
             if px > -700.0:
                 acc += pe * px
-    h = np.log(z) - acc / z
-    c = 1.0 - h / (_LOG_N[n] if n < _LOG_N.shape[0] else np.log(n))
+    h = log(z) - acc / z
+    c = 1.0 - h / (_LOG_N[n] if n < _LOG_N.shape[0] else log(float(n)))
     return min(1.0, max(0.0, c))
 
 
@@ -185,11 +185,15 @@ def certainty_bound(values, valid, beta):
 
     p1 − p2 = (1 − e^(−βΔ)) / Z with Z ≥ 1 + e^(−βΔ), Δ = Q_(1) − Q_(2). One exponential instead
     of n: the sweep uses it to skip the exact value while it is certainly below threshold.
+    Computed as (1 − e^(−βΔ)) / (1 + e^(−βΔ)) with the portable :func:`~hcvstr.portable_math.exp`
+    (no C-library ``tanh``, whose last bit differs between machines; the sweep compares the
+    bound with a margin of 1e-12, far above either's rounding error).
     """
     n, m1, m2 = _top_two(values, valid)
     if n < 2:
         return 1.0
-    return np.tanh(0.5 * beta * (m1 - m2))
+    e = exp(-(beta * (m1 - m2)))
+    return (1.0 - e) / (1.0 + e)
 
 
 def softmax(values: np.ndarray, beta: float = 1.0) -> np.ndarray:

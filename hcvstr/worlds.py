@@ -47,6 +47,7 @@ from numba import njit
 
 # hcvstr
 from .params import AgentParams, ConfigError, RewardParams, from_mapping
+from .portable_math import exp_array
 
 __all__ = [
     "ACTIONS",
@@ -848,7 +849,7 @@ class GridWorld:
         g = self.cell(goal)
         d2 = (self.cell_x - self.cell_x[g]) ** 2 + (self.cell_y - self.cell_y[g]) ** 2
         sigma = rp.sigma_for(self.width, self.height)
-        phi = rp.lam * np.exp(-d2 / (2.0 * sigma * sigma))
+        phi = rp.lam * exp_array(-d2 / (2.0 * sigma * sigma))   # the same bits everywhere
         terminal_r = np.full(self.n_cells, np.nan)
         for t in terminals or ():
             terminal_r[self.cell(t)] = rp.r_wrong
