@@ -136,7 +136,7 @@ from .params import AgentParams, ConfigError, RewardParams  # noqa: E402
 from .rat import PRESETS, Episode, History, Lesion, Rat  # noqa: E402
 from .worlds import ACTIONS, GridWorld, Mover, parse_layout  # noqa: E402
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ACTIONS",

@@ -125,7 +125,8 @@ def _parser() -> argparse.ArgumentParser:
                           "run.json says so)")
     rep.add_argument("--check", action="store_true",
                      help="after the run, compare its tables with the committed ones: verdicts "
-                          "identical, numbers within a relative 1e-6; exit 1 if not")
+                          "identical, numbers within a relative 1e-6 (absolute 1e-9); exit 1 "
+                          "if not")
     rep.add_argument("--jobs", type=_count(1), default=2, metavar="N",
                      help="local processes for the runs (default: 2)")
     rep.add_argument("--quick", action="store_true",

@@ -16,8 +16,9 @@ The functions here follow the algorithms of fdlibm (Sun Microsystems, 1993; ``e_
 written with ``+ - * /``, comparisons, conversions between ``int`` and ``float`` and bit
 manipulation only. IEEE 754 fixes the result of each of those operations (round to nearest), so
 the result is the same on every IEEE machine, provided the compiler neither fuses a multiply and
-an add (numba does not, without ``fastmath``; ``tests/test_portable_math.py`` checks the
-machine code of the model's loop) nor reorders the arithmetic. fdlibm's error bound is below
+an add (numba does not, without ``fastmath``; ``tests/test_portable_math.py`` checks every
+compiled function's source and the compiled decision helpers' machine code) nor reorders the
+arithmetic. fdlibm's error bound is below
 1 ulp; ``tests/test_portable_math.py`` checks it against correctly rounded values (``decimal``)
 and checks that the compiled functions give the bits of the pure-Python references
 :func:`exp_reference` and :func:`log_reference`, which are the same algorithm line by line.

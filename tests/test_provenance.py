@@ -187,6 +187,16 @@ def test_check_reports_changed_numbers_verdicts_and_rows(committed_copy, capsys)
     assert "2 verdict or row difference(s), 1 number or text difference(s)" in out
 
 
+def test_check_compares_the_numbers_in_a_note_as_numbers():
+    """A note's words must match; its numbers within the tolerances (an optimizer's zero)."""
+    note = "random-intercept variance at 0 ({} of the total, on the boundary); t on {} df"
+    assert check._same(note.format("1e-10", 8), note.format("8e-10", 8))
+    assert not check._same(note.format("1e-10", 8), note.format("1e-10", 9))
+    assert not check._same(note.format("1e-10", 8), "another note 1e-10 8")
+    assert check._same("0.0500000001", "0.05") and not check._same("0.051", "0.05")
+    assert check._same("nan", "nan") and not check._same("nan", "0.0")
+
+
 def test_check_without_a_reference_is_exit_2(tmp_path, capsys):
     assert check.main([str(tmp_path), "huang2024", "--reference", str(tmp_path / "none")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
@@ -198,3 +208,23 @@ def test_run_json_keys_are_documented(docs):
                 "--allow-dirty", "reproduction-run"):
         assert key in text, key
 
+
+# -- versions ----------------------------------------------------------------------------------
+
+def test_version_is_one_number_everywhere(root, capsys):
+    """``hcvstr --version``, ``__version__``, pyproject.toml and the newest CHANGELOG entry."""
+    import re
+    try:
+        import tomllib
+    except ModuleNotFoundError:              # Python 3.10
+        import tomli as tomllib
+    with pytest.raises(SystemExit) as exit_:
+        cli._parser().parse_args(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"hcvstr {hcvstr.__version__}"
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    assert project["version"] == hcvstr.__version__
+    versions = re.findall(r"^## (\d+\.\d+\.\d+)", (root / "CHANGELOG.md").read_text(), re.M)
+    assert versions and versions[0] == hcvstr.__version__, versions
+    assert versions == sorted(versions, key=lambda v: tuple(map(int, v.split("."))),
+                              reverse=True)

@@ -3,9 +3,10 @@
 Each paper's committed tables (``scorecard.csv``, and for huang2024 ``extra_checks.csv`` and
 ``path_lengths.csv``) are compared row by row with the run's:
 
-- every verdict (the ``reproduced`` column) and every text column must be identical;
-- every number must be equal to within a relative :data:`REL_TOL` (and an absolute
-  :data:`ABS_TOL` near zero); NaN equals NaN;
+- every verdict (the ``reproduced`` column) must be identical, and every text, but for the
+  numbers written in it (a note's "variance at 0 (1e-10 of the total)");
+- every number, in a column or in a text, must be equal to within a relative :data:`REL_TOL`
+  or an absolute :data:`ABS_TOL`; NaN equals NaN;
 - no row may be missing or added.
 
 Why a tolerance, and why this one (``docs/reproduction.md``, "What is guaranteed across
@@ -13,9 +14,13 @@ machines"): the simulated data are the same bits on every machine, but the stati
 by statsmodels and scipy on the machine's BLAS and LAPACK, whose builds and thread counts round
 differently in the last digits (seen here: the GEE columns of the Bett scorecard moved in the
 14th-16th significant digit with the BLAS's threading), and an iterative fit (the mixed model)
-can end its iterations a little elsewhere. 1e-6 leaves six significant digits, three more than
-any table prints; any change of the simulated data moves the estimates by far more (the portable
-``exp``/``log`` moved the smallest changed estimate of huang2024 by 1.6e-4 relative).
+can end its iterations a little elsewhere (from the same data, the Bett mixed model's
+random-intercept share at its boundary is 1e-10 of the total in the committed run and 8e-10
+here, an AMD EPYC). A relative 1e-6 leaves six significant digits, three more than any table
+prints, and an absolute 1e-9 treats as equal what is zero to an optimizer's tolerance (p-values
+below 1e-9 are not told apart; every verdict rule reads p < 0.05). Any change of the simulated
+data moves the numbers far more: the portable ``exp``/``log`` moved every changed number of the
+T-maze tables by at least 3 % relative.
 
 Run it on an existing run with ``python -m hcvstr.studies.check RUN_DIR [PAPER ...]``.
 """
@@ -25,6 +30,7 @@ from __future__ import annotations
 # basic
 import argparse
 import math
+import re
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -38,8 +44,8 @@ __all__ = ["REL_TOL", "ABS_TOL", "TABLES", "Difference", "load_committed", "comp
 
 #: Relative tolerance for every number of a compared table.
 REL_TOL = 1e-6
-#: Absolute tolerance (numbers that should be 0, e.g. a p-value of 1e-300 against 0).
-ABS_TOL = 1e-12
+#: Absolute tolerance (numbers that are 0 to an optimizer's tolerance, tiny p-values).
+ABS_TOL = 1e-9
 #: The compared tables and the columns that identify a row in each.
 TABLES: dict[str, tuple[str, ...]] = {"scorecard.csv": ("protocol", "id"),
                                       "extra_checks.csv": ("id",),
@@ -94,15 +100,26 @@ def _number(text: str) -> float | None:
         return None
 
 
+#: A number written in a text (a note).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def _same_number(x: float, y: float) -> bool:
+    if math.isnan(x) or math.isnan(y):
+        return math.isnan(x) and math.isnan(y)
+    return math.isclose(x, y, rel_tol=REL_TOL, abs_tol=ABS_TOL)
+
+
 def _same(a: str, b: str) -> bool:
     if a == b:
         return True
     x, y = _number(a), _number(b)
-    if x is None or y is None:
+    if x is not None and y is not None:
+        return _same_number(x, y)
+    if _NUMBER.sub("#", a) != _NUMBER.sub("#", b):              # the words differ
         return False
-    if math.isnan(x) or math.isnan(y):
-        return math.isnan(x) and math.isnan(y)
-    return math.isclose(x, y, rel_tol=REL_TOL, abs_tol=ABS_TOL)
+    return all(_same_number(float(u), float(v))
+               for u, v in zip(_NUMBER.findall(a), _NUMBER.findall(b), strict=True))
 
 
 def _label(row, keys: list[str]) -> str:
