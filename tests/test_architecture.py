@@ -20,14 +20,14 @@ PACKAGES = {"hcvstr": "hcvstr", "analysis": "hcvstr.analysis", "protocols": "hcv
 #: ``studies`` each count as one floor; inside them only the cycle check applies). ``hcvstr``
 #: is the package itself (``hcvstr/__init__.py``, which re-exports the agent).
 FLOORS = (
-    ("params", "protocols"),
+    ("params", "protocols", "portable_math"),
     ("worlds", "_pipeline"),
     ("dorsal_striatum", "ventral_striatum"),
     ("hippocampus",),
     ("habit_loop",),
     ("rat",),
     ("hcvstr", "protocol", "gym"),
-    ("task",),
+    ("task", "provenance"),
     ("dataset",),
     ("cohort",),
     ("analysis",),
