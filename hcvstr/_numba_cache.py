@@ -24,7 +24,7 @@ __all__ = ["SOURCES", "LOOPS", "PACKAGE_DIR", "source_digest", "purge_if_stale",
 
 #: The modules whose code the compiled functions contain (directly or inlined).
 SOURCES = ("worlds.py", "hippocampus.py", "ventral_striatum.py", "dorsal_striatum.py",
-           "habit_loop.py", "_pipeline.py", "rat.py")
+           "habit_loop.py", "_pipeline.py", "rat.py", "portable_math.py")
 
 #: The compiled episode loops (``module.function``), the last functions a run compiles: their
 #: cache entries tell a warm cache (``hcvstr.cohort.compiled_code_is_cold``); a test checks
