@@ -166,9 +166,15 @@ def test_shortest_path_and_episodes_to_criterion():
     assert never["censored"].all() and never["episodes_to_criterion"].iloc[0] == len(lengths)
 
 
-def test_holm_matches_statsmodels_bit_for_bit():
+def test_holm_matches_statsmodels_bit_for_bit(monkeypatch):
+    import gc
+
     from hcvstr.analysis.stats import _holm
     from statsmodels.stats.multitest import multipletests
+
+    # statsmodels' multipletests runs a full gc.collect() per call: 250 of them took 102 s in a
+    # test process that had run others (a big heap); the collection changes no number
+    monkeypatch.setattr(gc, "collect", lambda *args: 0)
 
     rng = np.random.default_rng(0)
     for n in (1, 2, 3, 7, 20):
