@@ -312,10 +312,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    from hcvstr.cohort import COMPILING, compiled_code_is_cold
-
-    if compiled_code_is_cold() and not sys.stderr.isatty():   # a terminal: the first run's
-        say(f"{COMPILING} …")                                # own status line says it
+    # (a cold cache: on a terminal the first run's status line says it compiles; no line up
+    # front, which a bad -o or --force would follow with its own)
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
                             progress=say)
