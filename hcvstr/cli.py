@@ -488,10 +488,10 @@ def _reproduce(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    from hcvstr.cohort import COMPILING, OutputError, WorkerDied, compiled_code_is_cold
+    from hcvstr.cohort import OutputError, WorkerDied
 
-    if compiled_code_is_cold() and not sys.stderr.isatty():   # a terminal: the first run's
-        say(f"{COMPILING} …")                                # own status line says it
+    # (a cold cache: on a terminal the first run's status line says it compiles; no line up
+    # front, which a bad -o or --force would follow with its own)
     resume = ("rerun the same command with --force to resume (finished subjects are kept in "
               "the datasets' .parts/ directories)")
     try:
