@@ -37,7 +37,7 @@ def _purge_stale_compiled_code() -> None:
     """
     here = _Path(__file__).resolve().parent
     sources = ("worlds.py", "hippocampus.py", "ventral_striatum.py", "dorsal_striatum.py",
-               "habit_loop.py", "_pipeline.py", "rat.py")
+               "_pipeline.py", "rat.py")
     digest = _hashlib.sha256(b"".join((here / f).read_bytes() for f in sources)).hexdigest()
     cache = here / "__pycache__"
     stamp = cache / "compiled-sources.sha256"

@@ -65,7 +65,6 @@ from .dorsal_striatum import (
     learn_model_based,
     uses_model_backup,
 )
-from .habit_loop import run_block_cached
 from .hippocampus import (
     SUCCESSOR_MOST_PROBABLE,
     SUCCESSOR_SAMPLE,
@@ -100,11 +99,13 @@ from .worlds import (
     Maze,
     choosable_now,
     resolve_move,
+    step_reward,
     world_step,
 )
 
 __all__ = ["Preset", "PRESETS", "Lesion", "Episode", "History", "Rat", "Values", "Settings",
-           "Recorder", "run_episode", "run_block"]
+           "Recorder", "run_episode", "run_block", "run_episode_habit", "run_block_habit",
+           "specialises"]
 
 
 @dataclass(frozen=True)
@@ -139,12 +140,6 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("no-sweep", RULE_EXPECTED, False, False, True, "per-episode",
            "the paper's model with sweep depth 0: ε-greedy on Q(s_t, ·)"),
 )}
-
-
-#: The presets that run, without a sweep and with habit values, through the loop of
-#: :mod:`hcvstr.habit_loop` (bit-identical to :func:`run_episode`, faster). A new preset runs
-#: through :func:`run_episode` until its mechanisms are written into that loop too.
-CACHED_LOOP_PRESETS = frozenset({"sarsa", "q-learning", "dyna-q", "no-sweep"})
 
 
 @dataclass(frozen=True)
@@ -242,311 +237,371 @@ class Recorder(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers, occ, counts, total,
-            best_slot, multi, done_m, r_hat, reward_m, last_seen, vol, st, beta, epsilon, rng,
-            valid, sums, branch, scratch):
-    """Algorithm 1: choose an action at state s. Returns ``(a, depth, cert_first, cert)``.
+def _plan(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next, pred_reward,
+          exp_pair, n_exp, last_seen, vol, st, rng):
+    """Dyna's ``n`` planning updates of Q from the hippocampal model: the one replay dispatch.
 
-    The areas combined: the choosable actions now (world), the forward sweep (hippocampus), its
-    certainty (ventral striatum) and the decision rule (dorsal striatum). ``beta`` is the
-    effective inverse temperature. Without the sweep's evaluation (``st.read_sweep`` False: a
-    ventral-striatum lesion under ``vstr_lesion = "evaluation"``) the sweep runs, unread, and
-    the action is ε-greedy on V(s_t, ·); with ``st.certain_greedy`` False a certain sweep is
-    followed ε-greedily too (``certain_choice = "epsilon-greedy"``).
+    Dyna-Q+ (``st.dyna_plus``) replays with its bonus (:func:`~hcvstr.hippocampus.replay_plus`,
+    sample or full backups), otherwise full backups (``st.full_backup``,
+    :func:`~hcvstr.hippocampus.replay_full`) or sample backups
+    (:func:`~hcvstr.hippocampus.replay`), each at ``st.replay_alpha`` (the real updates read
+    ``st.alpha``).
     """
-    if has_movers:
-        choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
+    if st.dyna_plus:
+        replay_plus(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, exp_pair, n_exp,
+                    last_seen, vol, st.vol_tau, st.replay_alpha, st.gamma, st.kappa,
+                    st.full_backup, rng)
+    elif st.full_backup:
+        replay_full(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next,
+                    pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha,
+                    st.gamma, rng)
     else:
-        for i in range(8):
-            valid[i] = choosable_cell[cell, i]
-    if st.sweeping:
-        depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m, r_hat,
-                             reward_m, last_seen, vol, st, beta, rng, sums, branch, scratch)
-        if not st.read_sweep:
-            for i in range(8):
-                sums[i] = V[s, i]
-        certain = st.certain_greedy and commits(c, st.gate, st.vstr_on, st.sweep_cert_thr)
-        a = choose(sums, valid, certain, epsilon, rng)
-        return a, depth, c1, c
-    for i in range(8):
-        sums[i] = V[s, i]
-    c1 = certainty(sums, valid, beta, st.cert_form) if st.vstr_on else np.nan
-    return choose(sums, valid, False, epsilon, rng), 0, c1, c1
+        replay(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next,
+               pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha,
+               st.gamma, rng)
 
 
-@njit(cache=True, inline="always")
-def _record_decision(rec_state, rec_action, rec_depth, rec_cert1, rec_cert, rec_branch, t, s, a,
-                     depth, c1, c, branch, sweeping):
-    """Write step t's decision to the per-step record."""
-    rec_state[t] = s
-    rec_action[t] = a
-    rec_depth[t] = depth
-    rec_cert1[t] = c1
-    rec_cert[t] = c
-    for i in range(8):
-        for j in range(branch.shape[1]):
-            rec_branch[t, i, j] = branch[i, j] if sweeping else -1
+def _episode_loop(general: bool):
+    """Compile-ready variants of the one episode loop: ``(run_episode, run_block)``.
 
+    There is one source of the loop, this function's body; each call makes a variant of it.
+    ``general`` is a constant of the variant (a closure variable, which numba treats as a
+    compile-time constant): the loop reads its two structural switches as ::
 
-@njit(cache=True, pipeline_class=Propagating)
-def run_episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goal_cell, values,
-                model, st, epsilon, rng, record, rec, ev0, out):
-    """Run one episode of one rat (Algorithm 2), mutating the rat's and the world's state.
+        sweeping = st.sweeping if general else False
+        learn_q = st.learn_q if general else True
 
-    The loop per step: Algorithm 1 chooses the action (and SARSA's previous update, which waits
-    for it, is applied: :func:`~hcvstr.dorsal_striatum.complete_sarsa`); the decision is
-    recorded; the world steps (:func:`~hcvstr.worlds.world_step`: the obstacles move, the robot's
-    move is resolved and rewarded); the hippocampus encodes the transition
-    (:func:`~hcvstr.hippocampus.encode`, unless a silenced cell is involved); the dorsal striatum
-    learns (:func:`~hcvstr.dorsal_striatum.learn`); Dyna replays if per-step
-    (:func:`~hcvstr.hippocampus.replay`). After the episode, ``n_plan`` × its steps replays
-    follow if per-episode (or only if the goal was reached, ``plan_after_goal``).
+    so in the variant with ``general`` False (the *habit* variant, :func:`run_episode_habit`)
+    both are constants, and numba's dead-branch pruning removes, before typing, every branch on
+    them: the forward sweep and its buffers, the record of its branches, the paths of a
+    dorsal-striatum lesion. What is left is the loop of the wirings without a sweep and with
+    habit values (``sarsa``, ``q-learning``, ``dyna-q``, ``dyna-q-plus``, ``no-sweep``, and the
+    sweeping presets at ``max_depth = 0``), the same operations in the same order, so a run is
+    bit-identical through either variant. The general variant reads both switches at run time
+    and serves every wiring. Everything else (the certainty, encoding, volatility, Dyna-Q+,
+    the cadence of replay) is a run-time switch in both.
 
-    Issue 9's mechanisms, each gated here on a :class:`~hcvstr.params.Settings` flag so that a
-    preset or reading that does not use one does no work for it: the softmax's β is divided by
-    the running TD-error scale when ``st.beta_td``
-    (:func:`~hcvstr.ventral_striatum.effective_beta`; the scales follow every real update,
-    :func:`~hcvstr.ventral_striatum.scale_update`); with ``st.volatile`` the model's clock and
-    mean terminal reward are tracked (:func:`~hcvstr.hippocampus.volatility_update`) and terminal
-    beliefs regress toward it; ``st.full_backup`` replays full model backups
-    (:func:`~hcvstr.hippocampus.replay_full`) at ``st.replay_alpha``. Dyna-Q+ (``st.dyna_plus``,
-    issue 11) keeps the untried actions of visited states in the experience store
-    (:func:`~hcvstr.hippocampus.store_untried`) and replays with its bonus
-    (:func:`~hcvstr.hippocampus.replay_plus`); its clock is the volatility clock.
-
-    Parameters
-    ----------
-    maze : Maze
-    movers : Movers
-    rewards : Rewards
-    phi, terminal_r : ndarray, shape (n_cells,)
-        This episode's goal tables (:meth:`~hcvstr.worlds.GridWorld.goal_arrays`).
-    start_cell, context, goal_cell : int
-    values : Values
-    model : Model
-    st : Settings
-    epsilon : float
-        This episode's exploration probability.
-    rng : numpy.random.Generator
-    record : bool
-        Write every step to ``rec``'s per-step buffers.
-    rec : Recorder
-        Decisions in choice-point cells go to its event buffers from index ``ev0`` on.
-    ev0 : int
-    out : ndarray, shape (N_SUMMARY,)
-        Receives the summary (see ``S_*``).
-
-    Notes
-    -----
-    The named groups are unpacked once here: in numba's hot loop, passing a tuple of arrays to a
-    helper costs reference counting of every array in it at every call (measured: twice as slow
-    for SARSA), so the helpers take the arrays they read.
+    Each variant is compiled (and cached on disk) only when first called; its functions get
+    names of their own (``run_episode_habit``, ``run_block_habit``), so that numba's cache,
+    profiles and tracebacks tell them apart. The block calls its variant's episode by its
+    module-level name: a compiled function held in a closure variable would enter numba's
+    cache key with an identity new in every process, so the cache would never be reused.
+    ``docs/architecture.md`` ("One episode loop") gives the design and what the habit variant
+    buys (``benchmarks/bench_agents.py``).
     """
-    cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
-    mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
-    Q, V, scale = values
-    counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
-        last_seen, vol, pred_next, pred_reward = model
-    rec_state = rec.state
-    rec_action = rec.action
-    rec_reward = rec.reward
-    rec_depth = rec.depth
-    rec_cert1 = rec.certainty_first
-    rec_cert = rec.certainty
-    rec_collided = rec.collided
-    rec_branch = rec.branch_states
-    ev_step = rec.ev_step
-    ev_cell = rec.ev_cell
-    ev_depth = rec.ev_depth
-    ev_cert1 = rec.ev_certainty_first
-    ev_cert = rec.ev_certainty
-    ev_action = rec.ev_action
-    ev_vte = rec.ev_vte
-    max_steps = rewards.max_steps
-    alpha = st.replay_alpha   # Dyna's updates (the real ones read st.alpha)
-    gamma = st.gamma
-    rate = st.scale_rate
-    has_movers = mv_len.shape[0] > 0
-    valid = np.zeros(8, dtype=np.bool_)
-    sums = np.zeros(8)
-    branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
-    scratch = sweep_scratch()
-    offset = context * n_cells
-    cell = start_cell
-    s = offset + cell
-    ret = 0.0
-    collisions = 0
-    path = 0.0
-    depth_sum = 0.0
-    cert_sum = 0.0
-    n_cert = 0
-    n_ev = 0
-    n_delib = 0
-    first_place = -1
-    reached = False
-    steps = 0
-    pending = False          # SARSA: the last transition waits for the next action
-    ps = 0
-    pa = 0
-    pr = 0.0
-    for t in range(max_steps + 1):
-        if t == max_steps and not pending:
-            break
-        # -- Algorithm 1: choose the action at s ---------------------------------------------------
-        beta = st.beta
-        if st.beta_td:
-            beta = effective_beta(st.beta, scale, st.scale_floor, True)
-        a, depth, c1, c = _decide(s, cell, V, cell_x, cell_y, choosable_cell, succ, has_movers,
-                                  occ, counts, total, best_slot, multi, done_m, r_hat, reward_m,
-                                  last_seen, vol, st, beta, epsilon, rng, valid, sums, branch,
-                                  scratch)
-        if pending:
-            delta = complete_sarsa(Q, ps, pa, pr, s, a, st)
+    suffix = "" if general else "_habit"
+
+    def episode(maze, movers, rewards, phi, terminal_r, start_cell, context, goal_cell, values,
+                model, st, encodes, epsilon, rng, record, rec, ev0, out):
+        """Run one episode of one rat (Algorithm 2), mutating the rat's and the world's state.
+
+        The loop per step: Algorithm 1 chooses the action (and SARSA's previous update, which
+        waits for it, is applied: :func:`~hcvstr.dorsal_striatum.complete_sarsa`); the decision
+        is recorded; the world steps (:func:`~hcvstr.worlds.world_step`: the obstacles move, the
+        robot's move is resolved and rewarded); the hippocampus encodes the transition
+        (:func:`~hcvstr.hippocampus.encode`, unless a silenced cell is involved); the dorsal
+        striatum learns (:func:`~hcvstr.dorsal_striatum.learn`); Dyna replays if per-step
+        (:func:`_plan`). After the episode, ``n_plan`` × its steps replays follow if
+        per-episode (or only if the goal was reached, ``plan_after_goal``).
+
+        Algorithm 1: the choosable actions now (world), the forward sweep (hippocampus,
+        :func:`~hcvstr.hippocampus.sweep`), its certainty (ventral striatum) and the decision
+        rule (dorsal striatum, :func:`~hcvstr.dorsal_striatum.choose`). Without a sweep the
+        action is ε-greedy on V(s_t, ·) and the certainty is that of V(s_t, ·). Without the
+        sweep's evaluation (``st.read_sweep`` False: a ventral-striatum lesion under
+        ``vstr_lesion = "evaluation"``) the sweep runs, unread, and the action is ε-greedy on
+        V(s_t, ·); with ``st.certain_greedy`` False a certain sweep is followed ε-greedily too
+        (``certain_choice = "epsilon-greedy"``).
+
+        The later mechanisms are each gated on a :class:`~hcvstr.params.Settings` flag, so that
+        a preset or reading that does not use one does no work for it: the softmax's β is
+        divided by the running TD-error scale when ``st.beta_td``
+        (:func:`~hcvstr.ventral_striatum.effective_beta`; the scales follow every real update,
+        :func:`~hcvstr.ventral_striatum.scale_update`); with ``st.volatile`` the model's clock
+        and mean terminal reward are tracked (:func:`~hcvstr.hippocampus.volatility_update`)
+        and terminal beliefs regress toward it; ``st.full_backup`` replays full model backups
+        at ``st.replay_alpha``. Dyna-Q+ (``st.dyna_plus``) keeps the untried actions of visited
+        states in the experience store (:func:`~hcvstr.hippocampus.store_untried`) and replays
+        with its bonus; its clock is the volatility clock.
+
+        Parameters
+        ----------
+        maze : Maze
+        movers : Movers
+        rewards : Rewards
+        phi, terminal_r : ndarray, shape (n_cells,)
+            This episode's goal tables (:meth:`~hcvstr.worlds.GridWorld.goal_arrays`).
+        start_cell, context, goal_cell : int
+        values : Values
+        model : Model
+        st : Settings
+        encodes : bool
+            Whether the hippocampal model encodes the transitions (:attr:`Rat.encodes`: only
+            when something reads the model; SARSA and Q-learning never do).
+        epsilon : float
+            This episode's exploration probability.
+        rng : numpy.random.Generator
+        record : bool
+            Write every step to ``rec``'s per-step buffers.
+        rec : Recorder
+            Decisions in choice-point cells go to its event buffers from index ``ev0`` on.
+        ev0 : int
+        out : ndarray, shape (N_SUMMARY,)
+            Receives the summary (see ``S_*``).
+
+        Notes
+        -----
+        The named groups are unpacked once here: in numba's hot loop, passing a tuple of arrays
+        to a helper costs reference counting of every array in it at every call (measured:
+        twice as slow for SARSA), so the helpers take the arrays they read. Events are written
+        here, not in a helper, for the same reason.
+        """
+        sweeping = st.sweeping if general else False
+        learn_q = st.learn_q if general else True
+        cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
+        mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
+        Q, V, scale = values
+        counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
+            last_seen, vol, pred_next, pred_reward = model
+        rec_state = rec.state
+        rec_action = rec.action
+        rec_reward = rec.reward
+        rec_depth = rec.depth
+        rec_cert1 = rec.certainty_first
+        rec_cert = rec.certainty
+        rec_collided = rec.collided
+        rec_branch = rec.branch_states
+        ev_step = rec.ev_step
+        ev_cell = rec.ev_cell
+        ev_depth = rec.ev_depth
+        ev_cert1 = rec.ev_certainty_first
+        ev_cert = rec.ev_certainty
+        ev_action = rec.ev_action
+        ev_vte = rec.ev_vte
+        max_steps = rewards.max_steps
+        rate = st.scale_rate
+        has_movers = mv_len.shape[0] > 0
+        valid = np.zeros(8, dtype=np.bool_)
+        sums = np.zeros(8)
+        if general:          # the sweep's buffers (a closure constant: pruned before SSA)
+            branch = np.full((8, rec_branch.shape[2]), -1, dtype=np.int64)
+            scratch = sweep_scratch()
+        offset = context * n_cells
+        cell = start_cell
+        s = offset + cell
+        ret = 0.0
+        collisions = 0
+        path = 0.0
+        depth_sum = 0.0
+        cert_sum = 0.0
+        n_cert = 0
+        n_ev = 0
+        n_delib = 0
+        first_place = -1
+        reached = False
+        steps = 0
+        pending = False          # SARSA: the last transition waits for the next action
+        ps = 0
+        pa = 0
+        pr = 0.0
+        for t in range(max_steps + 1):
+            if t == max_steps and not pending:
+                break
+            # -- Algorithm 1: choose the action at s -----------------------------------------------
+            beta = st.beta
             if st.beta_td:
-                scale_update(scale, delta, pr, rate)
-            pending = False
-        if t == max_steps:
-            break            # cut off: that decision only completed SARSA's last update
-        delib = deliberates(c1, depth, st.vstr_on, st.sweep_cert_thr, st.vte_sweep)
-        depth_sum += depth
-        if not np.isnan(c):
-            cert_sum += c
-            n_cert += 1
-        if delib:
-            n_delib += 1
-        if choice_cells[cell]:     # an event (written here: a helper's array arguments cost)
-            i = ev0 + n_ev
-            ev_step[i] = t
-            ev_cell[i] = cell
-            ev_depth[i] = depth
-            ev_cert1[i] = c1
-            ev_cert[i] = c
-            ev_action[i] = a
-            ev_vte[i] = delib
-            n_ev += 1
-        if record:
-            _record_decision(rec_state, rec_action, rec_depth, rec_cert1, rec_cert, rec_branch,
-                             t, s, a, depth, c1, c, branch, st.sweeping)
-        # -- the world: obstacles move, the move is resolved, the reward given ------------------
-        new_cell, hit, r, done = world_step(cell, a, cell_x, cell_y, cell_of,
-                                            mv_origin, mv_unit, mv_len, mv_size, mv_speed,
-                                            mv_off, mv_dir, mv_acc, occ, phi, terminal_r, rewards)
-        s2 = offset + new_cell
-        k = STAY_SLOT if hit else ACTION_SLOT[a]
-        ret += r
-        if hit:
-            collisions += 1
-        elif DX[a] != 0 and DY[a] != 0:
-            path += _SQRT2
-        else:
-            path += 1.0
-        if first_place < 0 and not hit and place_id[new_cell] >= 0 and new_cell != start_cell:
-            first_place = place_id[new_cell]          # entered: not bumped in, not the start
-        if record:
-            rec_reward[t] = r
-            rec_collided[t] = hit
-        steps = t + 1
-        rpe = 0.0
-        if st.beta_td and not st.learn_q:
-            rpe = r - r_hat[s, a]      # the model's reward prediction error, before encoding
-        # -- hippocampus: encode the transition (the lesion gate is inside) --------------------
-        encoded = encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot, multi,
-                         reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell)
-        if st.model_memory > 0 and encoded:
-            forget(s, a, k, counts, total, best_slot, multi, reward_m, r_hat, st.model_memory)
-        if encoded:
-            predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next, pred_reward)
-        if st.dyna_plus and encoded:
-            store_untried(s, a, total, r_hat, exp_pair, n_exp)
-        if st.volatile:
-            if encoded:
-                volatility_update(s, a, r, done, last_seen, vol, rate)
-            vol[0] += 1.0              # the model's clock: real steps
-        # -- dorsal striatum: learn ----------------------------------------------------------------
-        if st.learn_q:
-            if uses_model_backup(s, a, multi, st):
-                delta = learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi,
-                                          done_m, st)
-                if st.beta_td:
-                    scale_update(scale, delta, r, rate)
+                beta = effective_beta(st.beta, scale, st.scale_floor, True)
+            if has_movers:
+                choosable_now(cell, choosable_cell, cell_x, cell_y, occ, valid)
             else:
-                defer, delta = learn(Q, s, a, r, done, s2, st)
-                if defer:
-                    pending = True
-                    ps = s
-                    pa = a
-                    pr = r
-                elif st.beta_td:
-                    scale_update(scale, delta, r, rate)
-            if st.plan_per_step:
-                if st.dyna_plus:
-                    replay_plus(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                                done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha,
-                                gamma, st.kappa, st.full_backup, rng)
-                elif st.full_backup:
-                    replay_full(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m,
-                                done_m, pred_next, pred_reward, exp_pair, n_exp, last_seen, vol,
-                                st.vol_tau, alpha, gamma, rng)
+                for i in range(8):
+                    valid[i] = choosable_cell[cell, i]
+            if sweeping:
+                depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m,
+                                     r_hat, reward_m, last_seen, vol, st, beta, rng, sums, branch,
+                                     scratch)
+                if not st.read_sweep:
+                    for i in range(8):
+                        sums[i] = V[s, i]
+                certain = st.certain_greedy and commits(c, st.gate, st.vstr_on,
+                                                        st.sweep_cert_thr)
+                a = choose(sums, valid, certain, epsilon, rng)
+            else:
+                for i in range(8):
+                    sums[i] = V[s, i]
+                c1 = certainty(sums, valid, beta, st.cert_form) if st.vstr_on else np.nan
+                c = c1
+                depth = 0
+                a = choose(sums, valid, False, epsilon, rng)
+            if pending:
+                delta = complete_sarsa(Q, ps, pa, pr, s, a, st)
+                if st.beta_td:
+                    scale_update(scale, delta, pr, rate)
+                pending = False
+            if t == max_steps:
+                break            # cut off: that decision only completed SARSA's last update
+            delib = deliberates(c1, depth, st.vstr_on, st.sweep_cert_thr, st.vte_sweep)
+            depth_sum += depth
+            if not np.isnan(c):
+                cert_sum += c
+                n_cert += 1
+            if delib:
+                n_delib += 1
+            if choice_cells[cell]:
+                i = ev0 + n_ev
+                ev_step[i] = t
+                ev_cell[i] = cell
+                ev_depth[i] = depth
+                ev_cert1[i] = c1
+                ev_cert[i] = c
+                ev_action[i] = a
+                ev_vte[i] = delib
+                n_ev += 1
+            if record:
+                rec_state[t] = s
+                rec_action[t] = a
+                rec_depth[t] = depth
+                rec_cert1[t] = c1
+                rec_cert[t] = c
+                if sweeping:
+                    rec_branch[t] = branch
                 else:
-                    replay(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                           pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
-                           alpha, gamma, rng)
-        elif st.beta_td:               # no habit values: the scale follows the model's errors
-            scale_update(scale, rpe if rpe == rpe else r, r, rate)
-        cell = new_cell
-        s = s2
-        if done:
-            reached = new_cell == goal_cell
-            break
-    if st.learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
-        if st.dyna_plus:
-            replay_plus(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
-                        done_m, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha, gamma,
-                        st.kappa, st.full_backup, rng)
-        elif st.full_backup:
-            replay_full(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m,
-                        done_m, pred_next, pred_reward, exp_pair, n_exp, last_seen, vol,
-                        st.vol_tau, alpha, gamma, rng)
-        else:
-            replay(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                   pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, alpha,
-                   gamma, rng)
-    out[S_STEPS] = steps
-    out[S_REACHED] = 1.0 if reached else 0.0
-    out[S_RETURN] = ret
-    out[S_COLLISIONS] = collisions
-    out[S_PATH] = path
-    out[S_DEPTH_SUM] = depth_sum
-    out[S_CERT_SUM] = cert_sum
-    out[S_N_CERT] = n_cert
-    out[S_N_EVENTS] = n_ev
-    out[S_FIRST_PLACE] = first_place
-    out[S_END_CELL] = cell
-    out[S_N_DELIB] = n_delib
+                    rec_branch[t] = -1
+            # -- the world: obstacles move, the move is resolved, the reward given ----------------
+            if has_movers:
+                new_cell, hit, r, done = world_step(cell, a, cell_x, cell_y, cell_of, mv_origin,
+                                                    mv_unit, mv_len, mv_size, mv_speed, mv_off,
+                                                    mv_dir, mv_acc, occ, phi, terminal_r,
+                                                    rewards)
+            else:            # world_step without obstacles to move: its two other parts
+                new_cell, hit = resolve_move(cell, a, cell_x, cell_y, cell_of, occ)
+                r, done = step_reward(cell, new_cell, hit, phi, terminal_r, rewards)
+            s2 = offset + new_cell
+            ret += r
+            if hit:
+                collisions += 1
+            elif DX[a] != 0 and DY[a] != 0:
+                path += _SQRT2
+            else:
+                path += 1.0
+            if first_place < 0 and not hit and place_id[new_cell] >= 0 \
+                    and new_cell != start_cell:
+                first_place = place_id[new_cell]      # entered: not bumped in, not the start
+            if record:
+                rec_reward[t] = r
+                rec_collided[t] = hit
+            steps = t + 1
+            rpe = 0.0
+            if not learn_q and st.beta_td:
+                rpe = r - r_hat[s, a]  # the model's reward prediction error, before encoding
+            # -- hippocampus: encode the transition (the lesion gate is inside) ------------------
+            if encodes:
+                k = STAY_SLOT if hit else ACTION_SLOT[a]
+                encoded = encode(s, a, k, r, done, cell, new_cell, counts, total, best_slot,
+                                 multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell)
+                if st.model_memory > 0 and encoded:
+                    forget(s, a, k, counts, total, best_slot, multi, reward_m, r_hat,
+                           st.model_memory)
+                if encoded:
+                    predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next,
+                            pred_reward)
+                if st.dyna_plus and encoded:
+                    store_untried(s, a, total, r_hat, exp_pair, n_exp)
+                if st.volatile:
+                    if encoded:
+                        volatility_update(s, a, r, done, last_seen, vol, rate)
+                    vol[0] += 1.0          # the model's clock: real steps
+            # -- dorsal striatum: learn ------------------------------------------------------------
+            if learn_q:
+                if uses_model_backup(s, a, multi, st):
+                    delta = learn_model_based(Q, s, a, r, succ, counts, total, best_slot, multi,
+                                              done_m, st)
+                    if st.beta_td:
+                        scale_update(scale, delta, r, rate)
+                else:
+                    defer, delta = learn(Q, s, a, r, done, s2, st)
+                    if defer:
+                        pending = True
+                        ps = s
+                        pa = a
+                        pr = r
+                    elif st.beta_td:
+                        scale_update(scale, delta, r, rate)
+                if st.plan_per_step:
+                    _plan(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                          pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, rng)
+            elif st.beta_td:           # no habit values: the scale follows the model's errors
+                scale_update(scale, rpe if rpe == rpe else r, r, rate)
+            cell = new_cell
+            s = s2
+            if done:
+                reached = new_cell == goal_cell
+                break
+        if learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
+            _plan(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                  pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, rng)
+        out[S_STEPS] = steps
+        out[S_REACHED] = 1.0 if reached else 0.0
+        out[S_RETURN] = ret
+        out[S_COLLISIONS] = collisions
+        out[S_PATH] = path
+        out[S_DEPTH_SUM] = depth_sum
+        out[S_CERT_SUM] = cert_sum
+        out[S_N_CERT] = n_cert
+        out[S_N_EVENTS] = n_ev
+        out[S_FIRST_PLACE] = first_place
+        out[S_END_CELL] = cell
+        out[S_N_DELIB] = n_delib
+
+    def block(maze, movers, rewards, phi_tab, term_tab, table, start_cells, contexts,
+                  goal_cells, values, model, st, encodes, epsilons, rng, record, rec, summaries):
+        """Run consecutive episodes in one compiled call (see :func:`run_episode`).
+
+        Episode e starts at ``start_cells[e]`` in context ``contexts[e]`` with the rewards of
+        goal table row ``table[e]`` (of ``phi_tab`` and ``term_tab``) and exploration
+        ``epsilons[e]``; only the first episode is recorded (when ``record``). Events are
+        appended to the event buffers; the block stops early when they could overflow. Returns
+        ``(episodes run, events written)``; ``summaries[e]`` receives each episode's summary
+        vector.
+        """
+        n_ev = 0
+        cap = rec.ev_step.shape[0]
+        for e in range(start_cells.shape[0]):
+            if n_ev + rewards.max_steps > cap:
+                return e, n_ev
+            g = table[e]
+            if general:      # the module's variants (globals, not closure variables: see above)
+                run_episode(maze, movers, rewards, phi_tab[g], term_tab[g], start_cells[e],
+                            contexts[e], goal_cells[e], values, model, st, encodes, epsilons[e],
+                            rng, record and e == 0, rec, n_ev, summaries[e])
+            else:
+                run_episode_habit(maze, movers, rewards, phi_tab[g], term_tab[g],
+                                  start_cells[e], contexts[e], goal_cells[e], values, model, st,
+                                  encodes, epsilons[e], rng, record and e == 0, rec, n_ev,
+                                  summaries[e])
+            n_ev += np.int64(summaries[e, S_N_EVENTS])
+        return start_cells.shape[0], n_ev
+
+    compiled = []
+    for fn, name in ((episode, "run_episode"), (block, "run_block")):
+        fn.__name__ = fn.__qualname__ = name + suffix
+        compiled.append(njit(cache=True, pipeline_class=Propagating)(fn))
+    return tuple(compiled)
 
 
-@njit(cache=True, pipeline_class=Propagating)
-def run_block(maze, movers, rewards, phi_tab, term_tab, table, start_cells, contexts, goal_cells,
-              values, model, st, epsilons, rng, record, rec, summaries):
-    """Run consecutive episodes in one compiled call (see :func:`run_episode`).
+#: The general variant of the loop: every wiring (:func:`_episode_loop`).
+run_episode, run_block = _episode_loop(general=True)
+#: The habit variant: no sweep, habit values learned (``not st.sweeping and st.learn_q``).
+run_episode_habit, run_block_habit = _episode_loop(general=False)
 
-    Episode e starts at ``start_cells[e]`` in context ``contexts[e]`` with the rewards of goal
-    table row ``table[e]`` (of ``phi_tab`` and ``term_tab``) and exploration ``epsilons[e]``;
-    only the first episode is recorded (when ``record``). Events are appended to the event
-    buffers; the block stops early when they could overflow. Returns ``(episodes run, events
-    written)``; ``summaries[e]`` receives each episode's summary vector.
+
+def specialises(st: Settings) -> bool:
+    """Whether the habit variant of the loop (:func:`run_block_habit`) runs this wiring.
+
+    It fixes ``st.sweeping`` to False and ``st.learn_q`` to True at compile time, so it may run
+    exactly the wirings whose settings say so.
     """
-    n_ev = 0
-    cap = rec.ev_step.shape[0]
-    for e in range(start_cells.shape[0]):
-        if n_ev + rewards.max_steps > cap:
-            return e, n_ev
-        g = table[e]
-        run_episode(maze, movers, rewards, phi_tab[g], term_tab[g], start_cells[e], contexts[e],
-                    goal_cells[e], values, model, st, epsilons[e], rng, record and e == 0, rec,
-                    n_ev, summaries[e])
-        n_ev += np.int64(summaries[e, S_N_EVENTS])
-    return start_cells.shape[0], n_ev
+    return not st.sweeping and st.learn_q
 
 
 # ----------------------------------------------------------------------------------------------
@@ -704,6 +759,10 @@ class Rat:
         self._wire()
         self._allocate(world.rewards.max_steps)
         self._goal_cache: dict = {}
+        #: Run a wiring without a sweep through the loop's habit variant (``run_block_habit``);
+        #: False: every wiring through the general variant (the same results, bit for bit; for
+        #: tests and ``benchmarks/bench_agents.py``, which measure what the variant buys).
+        self.specialise = True
 
     def _allocate(self, steps: int) -> None:
         """The per-step record and the event buffers, for episodes of up to ``steps`` steps."""
@@ -778,12 +837,9 @@ class Rat:
         # Dyna-Q+ (issue 11): only a rat that replays has a bonus to add
         self.dyna_plus = pre.exploration_bonus and (self.plan_per_step or self.plan_per_episode
                                                     or self.plan_after_goal)
-        # the presets written into hcvstr.habit_loop, without a sweep and with habit values:
-        # the loop without the sweep's machinery, encoding the model only when replay or the
-        # model-based backup reads it (SARSA and Q-learning never do)
-        self.cached_loop = pre.name in CACHED_LOOP_PRESETS and not self.sweeping \
-            and self.learn_q
-        self.encodes = self.reads_model or pre.rule == RULE_EXPECTED
+        # the model is encoded only when something reads it: sweeps, replay, the model-based
+        # backup, or decisions on r̂ (dorsal striatum lesioned); SARSA and Q-learning never do
+        self.encodes = self.reads_model or pre.rule == RULE_EXPECTED or not self.learn_q
 
     def _settings(self) -> Settings:
         """The compiled loop's :class:`Settings` from the wiring and the parameters."""
@@ -878,6 +934,7 @@ class Rat:
         values = Values(self.Q, self.V, self.scale)
         model = self.hippocampus.model
         st = self._settings()
+        block = run_block_habit if self.specialise and specialises(st) else run_block
         eps = np.asarray(epsilons, dtype=np.float64)
         summaries = np.zeros((n, N_SUMMARY))
         rec, ev = self._rec, self._ev
@@ -887,17 +944,10 @@ class Rat:
         while e < n:
             rec_now = e in recorded
             end = next((k for k in recorded if k > e), n)
-            if self.cached_loop:
-                done, n_ev = run_block_cached(maze, movers, rewards, phi_tab, term_tab,
-                                              table[e:end], start_cells[e:end], ctx[e:end],
-                                              goal_cells[e:end], values, model, st,
-                                              self.encodes, eps[e:end], self.rng, rec_now,
-                                              self._recorder, summaries[e:end])
-            else:
-                done, n_ev = run_block(maze, movers, rewards, phi_tab, term_tab,
-                                       table[e:end], start_cells[e:end], ctx[e:end],
-                                       goal_cells[e:end], values, model, st, eps[e:end],
-                                       self.rng, rec_now, self._recorder, summaries[e:end])
+            done, n_ev = block(maze, movers, rewards, phi_tab, term_tab, table[e:end],
+                               start_cells[e:end], ctx[e:end], goal_cells[e:end], values, model,
+                               st, self.encodes, eps[e:end], self.rng, rec_now, self._recorder,
+                               summaries[e:end])
             if n_ev:
                 chunk = {k: v[:n_ev].copy() for k, v in ev.items()}
                 per = summaries[e:e + done, S_N_EVENTS].astype(np.int64)

@@ -24,7 +24,6 @@ FLOORS = (
     ("worlds", "_pipeline"),
     ("dorsal_striatum", "ventral_striatum"),
     ("hippocampus",),
-    ("habit_loop",),
     ("rat",),
     ("hcvstr", "protocol", "gym"),
     ("task",),

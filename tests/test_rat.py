@@ -317,7 +317,7 @@ def test_ventral_striatum_lesion_by_default_removes_the_sweeps_evaluation():
     assert h.episodes["reached_goal"][-5:].all()              # habit values still learn
 
 
-# -- the loop without a sweep (hcvstr.habit_loop) agrees with the general loop -------------------
+# -- the loop's habit variant: chosen by its constants, the general loop bit for bit -------------
 
 _MOVING = """
 ##########
@@ -327,25 +327,49 @@ _MOVING = """
 #......G.#
 ##########
 """
+_NO_SWEEP = ["dyna-q", "dyna-q-plus", "no-sweep", "q-learning", "sarsa"]
+_LESIONS = [None, {"hippocampus": 0.5}, {"ventral_striatum": True}, {"dorsal_striatum": True}]
+_LESION_IDS = ["intact", "hpc-0.5", "vstr", "dstr"]
+
+
+@pytest.mark.parametrize("lesion", _LESIONS, ids=_LESION_IDS)
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_the_habit_variant_runs_exactly_the_wirings_its_constants_allow(preset, lesion):
+    """The habit variant fixes ``sweeping`` False and ``learn_q`` True at compile time: it runs
+    a wiring exactly when its settings say so (a sweeping preset at ``max_depth = 0`` too), and
+    the model is encoded wherever anything reads it (the habit variant is compiled without the
+    sweep, so a wiring it took by mistake would run without one)."""
+    from hcvstr.rat import specialises
+    for max_depth in (0, 2):
+        rat = Rat(GridWorld(TMAZE), preset, AgentParams(max_depth=max_depth), lesion,
+                  rng=np.random.default_rng(0))
+        st = rat._settings()
+        assert specialises(st) == (not st.sweeping and st.learn_q)
+        habit = not (PRESETS[preset].sweeps and max_depth >= 1) \
+            and not (lesion or {}).get("dorsal_striatum")
+        assert specialises(st) == habit
+        # SARSA and Q-learning read no model, unless their decisions read r̂ (no habit values)
+        model_free = preset in ("sarsa", "q-learning") \
+            and not (lesion or {}).get("dorsal_striatum")
+        assert rat.encodes == (not model_free)
 
 
 @pytest.mark.parametrize("reading", ["defaults", "paper-literal", "memory-2"])
-@pytest.mark.parametrize("lesion", [None, {"hippocampus": 0.5}, {"ventral_striatum": True}],
-                         ids=["intact", "hpc-0.5", "vstr"])
-@pytest.mark.parametrize("preset", sorted(["sarsa", "q-learning", "dyna-q", "no-sweep"]))
-def test_the_loop_without_a_sweep_is_the_general_loop_bit_for_bit(preset, lesion, reading):
-    """Every summary, event, trace and value the same through either loop (moving obstacles,
-    cue contexts, single-choice terminals, SARSA's cut-off at max_steps, traced episodes; the
-    defaults, the paper-literal settings, and a model of bounded memory, ``model_memory``)."""
+@pytest.mark.parametrize("lesion", _LESIONS[:3], ids=_LESION_IDS[:3])
+@pytest.mark.parametrize("preset", _NO_SWEEP)
+def test_the_habit_variant_is_the_general_loop_bit_for_bit(preset, lesion, reading):
+    """Every summary, event, trace and value the same through either variant (moving
+    obstacles, cue contexts, single-choice terminals, SARSA's cut-off at max_steps, traced
+    episodes; the defaults, the paper-literal settings, and a model of bounded memory,
+    ``model_memory``): the constants the habit variant fixes change no result."""
     params = {"defaults": AgentParams(), "paper-literal": AgentParams.paper_literal(),
               "memory-2": AgentParams(model_memory=2)}[reading]
     runs = []
-    for cached in (True, False):
+    for specialise in (True, False):
         world = GridWorld(_MOVING, rewards={"max_steps": 60}, n_contexts=2,
                           movers=[{"size": [1, 1], "track": [[3, 2], [7, 2]], "speed": 0.5}])
         rat = Rat(world, preset, params, lesion, rng=np.random.default_rng(3))
-        assert rat.cached_loop
-        rat.cached_loop = cached
+        rat.specialise = specialise
         n = 30
         hist = rat.run(["G"] * n, epsilons=list(np.linspace(0.5, 0.05, n)),
                        contexts=[k % 2 for k in range(n)], terminals=[["S"] if k % 3 else []
@@ -363,8 +387,6 @@ def test_the_loop_without_a_sweep_is_the_general_loop_bit_for_bit(preset, lesion
             np.testing.assert_array_equal(ha.traces[e][k], hb.traces[e][k], err_msg=k)
     np.testing.assert_array_equal(a.Q, b.Q)
     np.testing.assert_array_equal(a.scale, b.scale)
-    if a.encodes:                                   # the model, where anything reads it
-        for x, y in zip(a.hippocampus.model, b.hippocampus.model, strict=True):
-            np.testing.assert_array_equal(x, y)
-    else:
-        assert a.hippocampus.n_experienced == 0 and b.hippocampus.n_experienced > 0
+    for x, y in zip(a.hippocampus.model, b.hippocampus.model, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert (a.hippocampus.n_experienced > 0) == a.encodes    # nothing reads it: not encoded
