@@ -5,6 +5,7 @@ Usage::
     python benchmarks/bench_agents.py                       # everything, this checkout only
     python benchmarks/bench_agents.py --compare /work/wt/b9 # and interleaved with another checkout
     python benchmarks/bench_agents.py --only speed --rounds 21
+    python benchmarks/bench_agents.py --only speed --general-loop  # what the habit variant buys
     python benchmarks/bench_agents.py --check               # the reference reproduces hcvstr
 
 **Speed** (env-steps per CPU-second, ``time.process_time``): one rat on one core in a 30×30 maze
@@ -21,7 +22,11 @@ SARSA, Q-learning and Dyna-Q the minimal reference implementation of the same wo
 (:mod:`reference_model_free`), and this checkout once more with
 the ventral striatum lesioned (``no-certainty``: the same decisions, bit for bit, without the
 softmax certainty every decision computes for the dataset's ``certainty_mean``,
-``deliberation_fraction`` and events), which shows what that certainty costs. Targets (issues
+``deliberation_fraction`` and events), which shows what that certainty costs. With
+``--general-loop``, every preset that runs through the episode loop's habit variant (no sweep,
+habit values: :func:`hcvstr.rat.specialises`) runs once more through its general variant
+(``general-loop``: the same work, bit for bit), which shows what the compile-time
+specialisation buys (docs/architecture.md, "One episode loop"). Targets (issues
 9 and 12): dyna-q ≥ 1,000,000 and vte-dyna-q ≥ 300,000 env-steps/s on an idle core; SARSA and
 Q-learning within 1.5× of the reference, Dyna-Q within 1.1×.
 
@@ -136,7 +141,8 @@ class _Contestant:
         return n, time.process_time() - t0
 
 
-def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None) -> _Contestant:
+def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None,
+                       specialise: bool = True) -> _Contestant:
     # this checkout's defaults for every parameter the other checkout knows, so that both do
     # the same work when a default has changed since (e.g. beta)
     known = {f.name for f in dataclasses.fields(pkg.AgentParams)}
@@ -145,8 +151,18 @@ def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None) -> _Contesta
 
     def make(preset, seed):
         world = pkg.GridWorld(maze_30(), rewards={"max_steps": 2000})
-        return pkg.Rat(world, preset, params, lesion, rng=np.random.default_rng(seed))
+        rat = pkg.Rat(world, preset, params, lesion, rng=np.random.default_rng(seed))
+        if not specialise:
+            rat.specialise = False          # the general variant of the episode loop
+        return rat
     return _Contestant(label, make)
+
+
+def _runs_habit_variant(preset: str) -> bool:
+    """Whether this checkout runs the benchmark's rat of ``preset`` through the habit variant."""
+    from hcvstr.rat import specialises
+    rat = _hcvstr_contestant("probe", hcvstr).make(preset, 0)
+    return rat.specialise and specialises(rat._settings())
 
 
 def _reference_contestant() -> _Contestant:
@@ -157,11 +173,15 @@ def _reference_contestant() -> _Contestant:
     return _Contestant("reference", make)
 
 
-def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = False) -> dict:
+def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = False,
+                general_loop: bool = False) -> dict:
     """Interleaved rounds; per preset the median rate of each contestant and paired ratios.
 
     ``other_first``: the ``--compare`` checkout leads each preset's first round, so its compiled
     code is loaded into the process before this checkout's (see :func:`balanced_compare`).
+    ``general_loop``: the presets that run through the episode loop's habit variant run once
+    more through its general variant (``general-loop``, ``Rat.specialise = False``: the same
+    work, bit for bit), which shows what the compile-time specialisation buys.
     """
     contestants = [_hcvstr_contestant("hcvstr", hcvstr)]
     other = None
@@ -179,6 +199,8 @@ def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = 
         # a preset the other checkout does not have (e.g. one added since) runs without it
         field = [c for c in contestants if c.label == "hcvstr" or preset in other.PRESETS]
         field += [ref, no_cert] if preset in MODEL_FREE else []
+        if general_loop and _runs_habit_variant(preset):
+            field.append(_hcvstr_contestant("general-loop", hcvstr, specialise=False))
         blocks = 40 if preset in ("sarsa", "q-learning") else 12
         rates: dict[str, list[float]] = {c.label: [] for c in field}
         for r in range(rounds):
@@ -438,6 +460,9 @@ def main() -> None:
     ap.add_argument("--compare", type=Path, help="another checkout to interleave with")
     ap.add_argument("--only", choices=("speed", "memory", "scale-out"), action="append")
     ap.add_argument("--check", action="store_true", help="check the reference and stop")
+    ap.add_argument("--general-loop", action="store_true",
+                    help="also run the presets of the loop's habit variant through its general "
+                         "variant (what the specialisation buys)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--memory-child", nargs=4, type=int, help=argparse.SUPPRESS)
     ap.add_argument("--other-first", action="store_true", help=argparse.SUPPRESS)
@@ -454,7 +479,8 @@ def main() -> None:
     res: dict = {}
     if "speed" in only:
         presets = args.presets.split(",")
-        res["speed"] = bench_speed(presets, args.rounds, args.compare, args.other_first)
+        res["speed"] = bench_speed(presets, args.rounds, args.compare, args.other_first,
+                                   args.general_loop)
         if args.compare is not None and not args.other_first:
             res["compare_balanced"] = balanced_compare(presets, args.rounds, args.compare,
                                                        res["speed"])
