@@ -416,7 +416,7 @@ def _episode_loop(general: bool):
             else:
                 for i in range(8):
                     valid[i] = choosable_cell[cell, i]
-            if sweeping:
+            if general and sweeping:    # `general` first: pruned before the sweep is inlined
                 depth, c1, c = sweep(s, valid, V, succ, counts, total, best_slot, multi, done_m,
                                      r_hat, reward_m, last_seen, vol, st, beta, rng, sums, branch,
                                      scratch)
