@@ -238,16 +238,16 @@ class Recorder(NamedTuple):
 
 @njit(cache=True, inline="always")
 def _plan(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next, pred_reward,
-          exp_pair, n_exp, last_seen, vol, st, rng):
+          exp_pair, n_exp, last_seen, vol, st, dyna_plus, rng):
     """Dyna's ``n`` planning updates of Q from the hippocampal model: the one replay dispatch.
 
-    Dyna-Q+ (``st.dyna_plus``) replays with its bonus (:func:`~hcvstr.hippocampus.replay_plus`,
-    sample or full backups), otherwise full backups (``st.full_backup``,
-    :func:`~hcvstr.hippocampus.replay_full`) or sample backups
+    Dyna-Q+ (``dyna_plus``: ``st.dyna_plus``, or a variant's constant) replays with its bonus
+    (:func:`~hcvstr.hippocampus.replay_plus`, sample or full backups), otherwise full backups
+    (``st.full_backup``, :func:`~hcvstr.hippocampus.replay_full`) or sample backups
     (:func:`~hcvstr.hippocampus.replay`), each at ``st.replay_alpha`` (the real updates read
     ``st.alpha``).
     """
-    if st.dyna_plus:
+    if dyna_plus:
         replay_plus(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, exp_pair, n_exp,
                     last_seen, vol, st.vol_tau, st.replay_alpha, st.gamma, st.kappa,
                     st.full_backup, rng)
@@ -266,20 +266,21 @@ def _episode_loop(general: bool):
 
     There is one source of the loop, this function's body; each call makes a variant of it.
     ``general`` is a constant of the variant (a closure variable, which numba treats as a
-    compile-time constant): the loop reads its two structural switches as ::
+    compile-time constant): the loop reads its three structural switches as ::
 
         sweeping = st.sweeping if general else False
         learn_q = st.learn_q if general else True
+        dyna_plus = st.dyna_plus if general else False
 
     so in the variant with ``general`` False (the *habit* variant, :func:`run_episode_habit`)
-    both are constants, and numba's dead-branch pruning removes, before typing, every branch on
+    they are constants, and numba's dead-branch pruning removes, before typing, every branch on
     them: the forward sweep and its buffers, the record of its branches, the paths of a
-    dorsal-striatum lesion. What is left is the loop of the wirings without a sweep and with
-    habit values (``sarsa``, ``q-learning``, ``dyna-q``, ``dyna-q-plus``, ``no-sweep``, and the
-    sweeping presets at ``max_depth = 0``), the same operations in the same order, so a run is
-    bit-identical through either variant. The general variant reads both switches at run time
-    and serves every wiring. Everything else (the certainty, encoding, volatility, Dyna-Q+,
-    the cadence of replay) is a run-time switch in both.
+    dorsal-striatum lesion, Dyna-Q+'s calls. What is left is the loop of the wirings without a
+    sweep, with habit values and without Dyna-Q+ (``sarsa``, ``q-learning``, ``dyna-q``,
+    ``no-sweep``, and the sweeping presets at ``max_depth = 0``), the same operations in the
+    same order, so a run is bit-identical through either variant. The general variant reads the
+    switches at run time and serves every wiring. Everything else (the certainty, encoding,
+    volatility, the cadence of replay) is a run-time switch in both.
 
     Each variant is compiled (and cached on disk) only when first called; its functions get
     names of their own (``run_episode_habit``, ``run_block_habit``), so that numba's cache,
@@ -358,6 +359,7 @@ def _episode_loop(general: bool):
         """
         sweeping = st.sweeping if general else False
         learn_q = st.learn_q if general else True
+        dyna_plus = st.dyna_plus if general else False
         cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
         mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
         Q, V, scale = values
@@ -505,7 +507,7 @@ def _episode_loop(general: bool):
                 if encoded:
                     predict(s, a, succ, best_slot, multi, reward_m, done_m, pred_next,
                             pred_reward)
-                if st.dyna_plus and encoded:
+                if dyna_plus and encoded:
                     store_untried(s, a, total, r_hat, exp_pair, n_exp)
                 if st.volatile:
                     if encoded:
@@ -529,7 +531,8 @@ def _episode_loop(general: bool):
                         scale_update(scale, delta, r, rate)
                 if st.plan_per_step:
                     _plan(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                          pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, rng)
+                          pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st,
+                          dyna_plus, rng)
             elif st.beta_td:           # no habit values: the scale follows the model's errors
                 scale_update(scale, rpe if rpe == rpe else r, r, rate)
             cell = new_cell
@@ -539,7 +542,7 @@ def _episode_loop(general: bool):
                 break
         if learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
             _plan(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                  pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, rng)
+                  pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, dyna_plus, rng)
         out[S_STEPS] = steps
         out[S_REACHED] = 1.0 if reached else 0.0
         out[S_RETURN] = ret
@@ -591,17 +594,17 @@ def _episode_loop(general: bool):
 
 #: The general variant of the loop: every wiring (:func:`_episode_loop`).
 run_episode, run_block = _episode_loop(general=True)
-#: The habit variant: no sweep, habit values learned (``not st.sweeping and st.learn_q``).
+#: The habit variant: no sweep, habit values learned, no Dyna-Q+ (:func:`specialises`).
 run_episode_habit, run_block_habit = _episode_loop(general=False)
 
 
 def specialises(st: Settings) -> bool:
     """Whether the habit variant of the loop (:func:`run_block_habit`) runs this wiring.
 
-    It fixes ``st.sweeping`` to False and ``st.learn_q`` to True at compile time, so it may run
-    exactly the wirings whose settings say so.
+    It fixes ``st.sweeping`` and ``st.dyna_plus`` to False and ``st.learn_q`` to True at compile
+    time, so it may run exactly the wirings whose settings say so.
     """
-    return not st.sweeping and st.learn_q
+    return not st.sweeping and st.learn_q and not st.dyna_plus
 
 
 # ----------------------------------------------------------------------------------------------

@@ -327,7 +327,7 @@ _MOVING = """
 #......G.#
 ##########
 """
-_NO_SWEEP = ["dyna-q", "dyna-q-plus", "no-sweep", "q-learning", "sarsa"]
+_HABIT = ["dyna-q", "no-sweep", "q-learning", "sarsa"]
 _LESIONS = [None, {"hippocampus": 0.5}, {"ventral_striatum": True}, {"dorsal_striatum": True}]
 _LESION_IDS = ["intact", "hpc-0.5", "vstr", "dstr"]
 
@@ -335,8 +335,9 @@ _LESION_IDS = ["intact", "hpc-0.5", "vstr", "dstr"]
 @pytest.mark.parametrize("lesion", _LESIONS, ids=_LESION_IDS)
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_the_habit_variant_runs_exactly_the_wirings_its_constants_allow(preset, lesion):
-    """The habit variant fixes ``sweeping`` False and ``learn_q`` True at compile time: it runs
-    a wiring exactly when its settings say so (a sweeping preset at ``max_depth = 0`` too), and
+    """The habit variant fixes ``sweeping`` and ``dyna_plus`` False and ``learn_q`` True at
+    compile time: it runs a wiring exactly when its settings say so (a sweeping preset at
+    ``max_depth = 0`` too), and
     the model is encoded wherever anything reads it (the habit variant is compiled without the
     sweep, so a wiring it took by mistake would run without one)."""
     from hcvstr.rat import specialises
@@ -344,8 +345,8 @@ def test_the_habit_variant_runs_exactly_the_wirings_its_constants_allow(preset, 
         rat = Rat(GridWorld(TMAZE), preset, AgentParams(max_depth=max_depth), lesion,
                   rng=np.random.default_rng(0))
         st = rat._settings()
-        assert specialises(st) == (not st.sweeping and st.learn_q)
-        habit = not (PRESETS[preset].sweeps and max_depth >= 1) \
+        assert specialises(st) == (not st.sweeping and st.learn_q and not st.dyna_plus)
+        habit = not (PRESETS[preset].sweeps and max_depth >= 1) and preset != "dyna-q-plus" \
             and not (lesion or {}).get("dorsal_striatum")
         assert specialises(st) == habit
         # SARSA and Q-learning read no model, unless their decisions read r̂ (no habit values)
@@ -356,7 +357,7 @@ def test_the_habit_variant_runs_exactly_the_wirings_its_constants_allow(preset, 
 
 @pytest.mark.parametrize("reading", ["defaults", "paper-literal", "memory-2"])
 @pytest.mark.parametrize("lesion", _LESIONS[:3], ids=_LESION_IDS[:3])
-@pytest.mark.parametrize("preset", _NO_SWEEP)
+@pytest.mark.parametrize("preset", _HABIT)
 def test_the_habit_variant_is_the_general_loop_bit_for_bit(preset, lesion, reading):
     """Every summary, event, trace and value the same through either variant (moving
     obstacles, cue contexts, single-choice terminals, SARSA's cut-off at max_steps, traced
