@@ -1,7 +1,7 @@
 """numba's on-disk cache of the compiled model, dropped when any compiled source changed.
 
 numba keys a cached function on its own file only (modification time and size), but the episode
-loops of :mod:`hcvstr.rat` and :mod:`hcvstr.habit_loop`, and the model functions of
+loops of :mod:`hcvstr.rat` (its general and habit variants), and the model functions of
 :mod:`hcvstr.hippocampus`, inline helpers from the other brain-area modules: after an edit (or a
 ``git pull`` into an editable install) the loop's cache would silently keep the old helpers. A
 stamp of all their sources, kept beside the cache in ``hcvstr/__pycache__``, guards against that.
@@ -24,12 +24,12 @@ __all__ = ["SOURCES", "LOOPS", "PACKAGE_DIR", "source_digest", "purge_if_stale",
 
 #: The modules whose code the compiled functions contain (directly or inlined).
 SOURCES = ("worlds.py", "hippocampus.py", "ventral_striatum.py", "dorsal_striatum.py",
-           "habit_loop.py", "_pipeline.py", "rat.py", "portable_math.py")
+           "_pipeline.py", "rat.py", "portable_math.py")
 
 #: The compiled episode loops (``module.function``), the last functions a run compiles: their
 #: cache entries tell a warm cache (``hcvstr.cohort.compiled_code_is_cold``); a test checks
 #: that each is a cached numba function.
-LOOPS = ("rat.run_block", "habit_loop.run_block_cached")
+LOOPS = ("rat.run_block", "rat.run_block_habit")
 
 #: The installed package's folder (numba's in-tree cache is its ``__pycache__``).
 PACKAGE_DIR = Path(__file__).resolve().parent

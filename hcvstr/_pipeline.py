@@ -4,8 +4,8 @@ A helper inlined into a compiled loop (``@njit(inline="always")``) receives its 
 as new variables, ``values = sums``. numba counts references to arrays, so every such binding
 costs an atomic increment when the helper is entered and an atomic decrement when it is left;
 its reference-count pruning removes the pair only when nothing branches or releases in
-between, which is rarely so in a helper. In the loops of :mod:`hcvstr.rat` and
-:mod:`hcvstr.habit_loop` these pairs (about 20 a step, more with nested helpers) took a third of
+between, which is rarely so in a helper. In the episode loop of :mod:`hcvstr.rat`
+(both its variants) these pairs (about 20 a step, more with nested helpers) took a third of
 a SARSA step's time (measured with ``perf``: ``lock inc`` / ``lock dec`` of ``NRT_incref`` /
 ``NRT_decref`` at the top of the profile).
 

@@ -66,7 +66,7 @@ def test_a_cold_cache_is_compiled_first_with_one_line_before_the_bars(tmp_path, 
     assert "compil" not in capsys.readouterr().err
     (cache / "rat.run_block-409.py311.nbi").write_text("")
     assert cohort.compiled_code_is_cold()          # a half-finished compilation: still cold
-    (cache / "habit_loop.run_block_cached-234.py311.nbi").write_text("")
+    (cache / "rat.run_block_habit-234.py311.nbi").write_text("")
     assert not cohort.compiled_code_is_cold()
     assert main(["run", str(mini), "-o", str(tmp_path / "c.nc")]) == 0
     assert "compil" not in capsys.readouterr().err

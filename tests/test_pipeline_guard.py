@@ -89,7 +89,7 @@ def test_with_numbas_internals_as_expected_the_pass_is_used_without_a_warning():
      "ir_utils.copy_propagate(blocks) is not (blocks, typemap, ...)"),
 ])
 def test_missing_or_changed_internals_fall_back_at_import_with_one_warning(broken, named):
-    got = _run(broken, "import hcvstr\nimport hcvstr.rat\nimport hcvstr.habit_loop")
+    got = _run(broken, "import hcvstr\nimport hcvstr.rat")
     assert got["pipeline"] == "numba.core.compiler.Compiler" and not got["propagates"]
     assert len(got["warnings"]) == 1
     category, message = got["warnings"][0]

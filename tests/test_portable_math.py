@@ -192,7 +192,7 @@ def test_a_multiply_add_is_not_fused():
 
 #: Modules with compiled code; the numpy/math functions their compiled functions may not call.
 _COMPILED_MODULES = ("worlds", "hippocampus", "ventral_striatum", "dorsal_striatum", "rat",
-                     "habit_loop", "portable_math")
+                     "portable_math")
 _TRANSCENDENTAL = {"exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "pow",
                    "tanh", "sinh", "cosh", "sin", "cos", "tan", "arctan", "arctan2", "atan",
                    "atan2", "arcsin", "arccos", "asin", "acos", "cbrt", "hypot", "float_power"}
