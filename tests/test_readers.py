@@ -90,9 +90,6 @@ def test_every_parameter_has_probes():
 @pytest.mark.parametrize("preset", list(PRESETS))
 @pytest.mark.parametrize("name", FIELDS)
 def test_table_matches_behaviour(preset, name):
-    if preset == "dyna-q-plus" and name == "model_memory":
-        pytest.skip("Dyna-Q+ with a bounded model memory crashes the compiled loop at 4f3711c "
-                    "(the untried-action store); drop this skip once that fix is in")
     pre = PRESETS[preset]
     cond = condition(name, pre)
     when = dataclasses.fields(AgentParams)[FIELDS.index(name)].metadata.get("read_when", {})
