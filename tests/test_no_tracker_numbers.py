@@ -48,9 +48,6 @@ def test_no_tracker_number_outside_tests():
         "\n".join(found)
 
 
-@pytest.mark.xfail(strict=True, reason="reproduction/tolman1930/scorecard.csv still carries the "
-                   "old citations until `hcvstr reproduce` is rerun; then this passes, and "
-                   "strict=True makes that a failure: remove this mark")
 def test_no_tracker_number_in_the_committed_reproduction():
     found = _found(n for n in _tracked() if n.startswith(GENERATED))
     assert not found, "rerun hcvstr reproduce:\n" + "\n".join(found)
