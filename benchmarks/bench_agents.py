@@ -176,8 +176,15 @@ def _reference_contestant() -> _Contestant:
     return _Contestant("reference", make)
 
 
+#: ``--results-differ``: the ``--compare`` checkout is a version whose results differ on purpose
+#: (its rats take other paths), so the contestants' step counts may differ by up to this share;
+#: the rates are per environment step, so they stay comparable, and the largest difference is
+#: printed with the rates.
+RESULTS_DIFFER_TOLERANCE = 0.01
+
+
 def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = False,
-                general_loop: bool = False) -> dict:
+                general_loop: bool = False, results_differ: bool = False) -> dict:
     """Interleaved rounds; per preset the median rate of each contestant and paired ratios.
 
     ``other_first``: the ``--compare`` checkout leads each preset's first round, so its compiled
@@ -206,6 +213,7 @@ def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = 
             field.append(_hcvstr_contestant("general-loop", hcvstr, specialise=False))
         blocks = 40 if preset in ("sarsa", "q-learning") else 12
         rates: dict[str, list[float]] = {c.label: [] for c in field}
+        worst = 0.0
         for r in range(rounds):
             order = field if r % 2 == 0 else field[::-1]
             steps = set()
@@ -213,8 +221,12 @@ def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = 
                 n, t = c.work(preset, r, blocks)
                 rates[c.label].append(n / t)
                 steps.add(n)
-            if len(steps) != 1:
-                raise AssertionError(f"{preset}: the contestants did different work: {steps}")
+            spread = (max(steps) - min(steps)) / max(steps)
+            worst = max(worst, spread)
+            if spread > (RESULTS_DIFFER_TOLERANCE if results_differ else 0.0):
+                raise AssertionError(f"{preset}: the contestants did different work: {steps}"
+                                     + ("" if results_differ else " (a --compare checkout "
+                                        "whose results differ on purpose: --results-differ)"))
         first = rates["hcvstr"]
         row = {"steps_per_s": {k: statistics.median(v) for k, v in rates.items()},
                "ratio_to_hcvstr": {k: statistics.median(np.divide(v, first))
@@ -222,13 +234,15 @@ def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = 
         results[preset] = row
         text = "  ".join(f"{k} {v / 1e6:.3f} M" for k, v in row["steps_per_s"].items())
         ratios = "  ".join(f"{k}/hcvstr {v:.2f}" for k, v in row["ratio_to_hcvstr"].items())
-        print(f"{preset:18s} {text}   ({ratios})", flush=True)
+        differ = f"; work differs by up to {worst:.2%}" if worst else ""
+        print(f"{preset:18s} {text}   ({ratios}{differ})", flush=True)
     return results
 
 
 # -- memory --------------------------------------------------------------------------------------
 
-def balanced_compare(presets, rounds: int, compare: Path, results: dict) -> dict:
+def balanced_compare(presets, rounds: int, compare: Path, results: dict,
+                     results_differ: bool = False) -> dict:
     """The ``--compare`` ratios with the order of loading balanced out.
 
     In one process, the checkout whose compiled code is loaded first runs faster: a checkout
@@ -241,7 +255,8 @@ def balanced_compare(presets, rounds: int, compare: Path, results: dict) -> dict
         out = Path(tmp) / "other-first.json"
         subprocess.run([sys.executable, __file__, "--only", "speed", "--rounds", str(rounds),
                         "--presets", ",".join(presets), "--compare", str(compare),
-                        "--other-first", "--json", str(out)], check=True,
+                        "--other-first", "--json", str(out)]
+                       + (["--results-differ"] if results_differ else []), check=True,
                        stdout=subprocess.DEVNULL,
                        env={**os.environ, "PYTHONPATH": str(HERE.parent)})
         flipped = json.loads(out.read_text())["speed"]
@@ -469,6 +484,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--memory-child", nargs=4, type=int, help=argparse.SUPPRESS)
     ap.add_argument("--other-first", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--results-differ", action="store_true",
+                    help="--compare with a version whose results differ on purpose: the step "
+                         "counts may differ by up to 1 %% (rates are per step)")
     args = ap.parse_args()
     if args.memory_child:
         _memory_child(*args.memory_child)
@@ -483,10 +501,10 @@ def main() -> None:
     if "speed" in only:
         presets = args.presets.split(",")
         res["speed"] = bench_speed(presets, args.rounds, args.compare, args.other_first,
-                                   args.general_loop)
+                                   args.general_loop, args.results_differ)
         if args.compare is not None and not args.other_first:
             res["compare_balanced"] = balanced_compare(presets, args.rounds, args.compare,
-                                                       res["speed"])
+                                                       res["speed"], args.results_differ)
     if "memory" in only:
         res["memory"] = bench_memory()
     if "scale-out" in only:
