@@ -23,8 +23,10 @@ arithmetic. fdlibm's error bound is below
 and checks that the compiled functions give the bits of the pure-Python references
 :func:`exp_reference` and :func:`log_reference`, which are the same algorithm line by line.
 
-The compiled :func:`exp` and :func:`log` are ``@njit(inline="always")`` helpers for compiled
-loops; they can also be called from Python (one float at a time; :func:`exp_array` for arrays).
+The compiled :func:`exp` and :func:`log` are ordinary compiled functions called from compiled
+loops (LLVM may inline them; numba's own IR inlining, ``inline="always"``, nearly tripled the
+first compilation of the model: 278 s of CPU against 100 s for the T-maze's preset, with the same
+bits); they can also be called from Python (one float at a time; :func:`exp_array` for arrays).
 """
 
 from __future__ import annotations
@@ -115,7 +117,7 @@ def _pow2(k):
     return _from_bits(np.int64(k + 1023) << 52)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def exp(x):
     """e^x to within 1 ulp, with the same bits on every IEEE 754 machine.
 
@@ -174,7 +176,7 @@ def exp_array(x):
 # log
 # ----------------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def log(x):
     """The natural logarithm of x to within 1 ulp, with the same bits on every IEEE 754 machine.
 
