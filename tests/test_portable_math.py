@@ -178,6 +178,8 @@ def test_decision_helpers_compile_without_libm_or_fma():
                             100.0)
     assert np.isfinite(out)
     _check_compiled(_decision_helpers)
+    for f in (pm.exp, pm.log):        # called from the helpers (not IR-inlined): their own code
+        _check_compiled(f)
 
 
 def test_a_multiply_add_is_not_fused():
