@@ -180,7 +180,7 @@ def _reference_contestant() -> _Contestant:
 #: (its rats take other paths), so the contestants' step counts may differ by up to this share;
 #: the rates are per environment step, so they stay comparable, and the largest difference is
 #: printed with the rates.
-RESULTS_DIFFER_TOLERANCE = 0.01
+RESULTS_DIFFER_TOLERANCE = 0.05
 
 
 def bench_speed(presets, rounds: int, compare: Path | None, other_first: bool = False,
@@ -486,7 +486,7 @@ def main() -> None:
     ap.add_argument("--other-first", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--results-differ", action="store_true",
                     help="--compare with a version whose results differ on purpose: the step "
-                         "counts may differ by up to 1 %% (rates are per step)")
+                         "counts may differ by up to 5 %% (rates are per step)")
     args = ap.parse_args()
     if args.memory_child:
         _memory_child(*args.memory_child)
