@@ -578,7 +578,10 @@ def _episode_loop(general: bool):
         ``(episodes run, events written)``; ``summaries[e]`` receives each episode's summary
         vector.
         """
-        n_ev = 0
+        # int64 from the start: with a literal 0, numba's type inference first types the call
+        # below with Literal[int](0) and compiles the whole episode for that signature too
+        # (about 45 % of the model's first compilation, for nothing)
+        n_ev = np.int64(0)
         cap = rec.ev_step.shape[0]
         for e in range(start_cells.shape[0]):
             if n_ev + rewards.max_steps > cap:
