@@ -21,7 +21,8 @@ the static and moving mazes), the first episode of each phase recorded step by s
 take seconds; compiling the loops under the check is the cost. The machine code compiled with
 negative indices refused differs from numba's own check: give each its own cache directory.
 
-Prints one line per failed combination and ``checked N runs``; exit status 1 if any failed.
+Prints one line per failed combination (and per loop compiled for more than one signature)
+and ``checked N runs``; exit status 1 if any failed.
 """
 
 from __future__ import annotations
@@ -145,6 +146,15 @@ def main(argv=None) -> int:
                 failed.append(f"moves {moves}, maze {maze}, model_memory {memory}, "
                               f"group {spec.name}: {type(err).__name__}: {err}")
                 print(failed[-1], flush=True)
+    # Compiled here from an empty cache, each loop must have been compiled for one signature:
+    # a second one (a literal argument typed on the way, say) doubles the first compilation.
+    from hcvstr import rat
+    for name in ("run_block", "run_episode", "run_block_habit", "run_episode_habit"):
+        signatures = getattr(rat, name).signatures
+        if len(signatures) != 1:
+            failed.append(f"{name} compiled for {len(signatures)} signatures, expected 1: "
+                          f"{signatures}")
+            print(failed[-1], flush=True)
     print(f"checked {runs} runs ({'no wraparound' if strict else 'numba wraparound'}) in "
           f"{time.perf_counter() - started:.0f} s; {len(failed)} failed", flush=True)
     return 1 if failed else 0

@@ -15,7 +15,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from _shared import ROOT
+from _shared import MINI, ROOT
 
 pytestmark = pytest.mark.slow
 
@@ -105,6 +105,11 @@ def test_installed_wheel_lists_and_runs_from_another_directory(venv, tmp_path):
     listed = _run([bindir / "hcvstr", "list"], cwd=tmp_path, env=env).stdout
     assert len(listed.splitlines()) == len(list((ROOT / "protocols").glob("*.toml")))
     assert "tmaze_reversal" in listed
-    _run([bindir / "hcvstr", "run", "tmaze_reversal", "--subjects", "1", "--episodes-scale",
-          "0.1", "-o", "out.nc", "--quiet"], cwd=tmp_path, env=env)
+    _run([bindir / "hcvstr", "validate", "tmaze_reversal"], cwd=tmp_path, env=env)
+    # A run compiles the installed copy's loop (its own cache, about a minute of CPU for the
+    # general loop): a SARSA protocol of the user's own compiles only the habit loop, half that
+    (tmp_path / "own.toml").write_text(MINI.replace('algorithm = "vte-dyna-q"',
+                                                    'algorithm = "sarsa"'))
+    _run([bindir / "hcvstr", "run", "own.toml", "-o", "out.nc", "--quiet"], cwd=tmp_path,
+         env=env)
     assert (tmp_path / "out.nc").stat().st_size > 0

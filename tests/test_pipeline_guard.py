@@ -127,16 +127,22 @@ result = sorted(ds.data_vars)
 
 @pytest.mark.slow
 def test_the_standard_pipeline_gives_the_same_bits(tmp_path):
-    """The loops compiled after a failing pass (numba's standard pipeline, in its own cache)
-    against this process's (the pass): every numeric variable equal, NaN where NaN."""
+    """Both loops compiled by numba's standard pipeline (in their own cache) against this
+    process's (the pass): every numeric variable equal, NaN where NaN.
+
+    The standard pipeline is chosen by the environment variable: it is the pipeline a fallback
+    compiles with (the tests above show that a failing pass or changed internals end there),
+    and a planted failure here would type each loop twice for nothing (about half a minute of
+    CPU each).
+    """
     from hcvstr.cohort import run_protocol
     from hcvstr.protocol import parse_protocol
 
     assert "dyna-q" in TWO_LOOPS
     out = tmp_path / "standard.npz"
-    got = _run(FAILING_PASS, RUN.format(text=TWO_LOOPS, out=str(out)),
-               env={"NUMBA_CACHE_DIR": str(tmp_path / "cache")}, timeout=1200)
-    assert not got["propagates"] and len(got["warnings"]) == 1
+    got = _run("", RUN.format(text=TWO_LOOPS, out=str(out)), timeout=1200,
+               env={"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "HCVSTR_STANDARD_PIPELINE": "1"})
+    assert got["pipeline"] == "numba.core.compiler.Compiler" and not got["propagates"]
     mine = run_protocol(parse_protocol(TWO_LOOPS, source="two-loops.toml"))
     with np.load(out) as standard:
         assert sorted(standard.files) and set(standard.files) <= set(got["result"])
