@@ -11,17 +11,23 @@ its AVX-512 code on CPUs that have it and the C library elsewhere. A last bit is
 values that tie on one machine and not on another send a rat down another path, and from there
 its whole history differs.
 
-The functions here follow the algorithms of fdlibm (Sun Microsystems, 1993; ``e_exp.c`` and
-``e_log.c``, as in FreeBSD's msun): a Cody–Waite argument reduction and a minimax polynomial,
-written with ``+ - * /``, comparisons, conversions between ``int`` and ``float`` and bit
-manipulation only. IEEE 754 fixes the result of each of those operations (round to nearest), so
-the result is the same on every IEEE machine, provided the compiler neither fuses a multiply and
-an add (numba does not, without ``fastmath``; ``tests/test_portable_math.py`` checks every
-compiled function's source and the compiled decision helpers' machine code) nor reorders the
-arithmetic. fdlibm's error bound is below
-1 ulp; ``tests/test_portable_math.py`` checks it against correctly rounded values (``decimal``)
-and checks that the compiled functions give the bits of the pure-Python references
-:func:`exp_reference` and :func:`log_reference`, which are the same algorithm line by line.
+:func:`exp` is Tang's table-driven scheme (ACM TOMS 15:144, 1989) as the C libraries of ARM's
+optimized-routines, musl and glibc ≥ 2.28 write it (128 table entries, a polynomial of degree 5,
+no division; within 0.51 ulp for normal results), with the table computed by :mod:`decimal`;
+:func:`log` follows fdlibm (Sun Microsystems, 1993; ``e_log.c``, as in FreeBSD's msun): a
+reduction to [√2/2, √2) and a minimax polynomial. Both are written with ``+ - * /``,
+comparisons, conversions between ``int`` and ``float``, bit manipulation and table reads only.
+IEEE 754 fixes the result of each of those operations (round to nearest), so the result is the
+same on every IEEE machine, provided the compiler neither fuses a multiply and an add (numba
+does not, without ``fastmath``; ``tests/test_portable_math.py`` checks every compiled
+function's source and the compiled decision helpers' machine code) nor reorders the arithmetic.
+Both stay below 1 ulp; ``tests/test_portable_math.py`` checks that against correctly rounded
+values (``decimal``) and checks that the compiled functions give the bits of the pure-Python
+references :func:`exp_reference` and :func:`log_reference`, which are the same algorithms line
+by line. In 0.2.0 :func:`exp` was fdlibm's too (``e_exp.c``); its division made it about twice
+as slow as the C library's (27 against 14 ns a call; 10 ns now), which cost SARSA and
+Q-learning about 12 % of their speed. The two differ in the last bit of some results, so runs
+of later versions are not bit-identical to 0.2.0's (CHANGELOG.md).
 
 The compiled :func:`exp` and :func:`log` are ordinary compiled functions called from compiled
 loops (LLVM may inline them; numba's own IR inlining, ``inline="always"``, nearly tripled the
@@ -33,6 +39,7 @@ from __future__ import annotations
 
 # basic
 import struct
+from decimal import Decimal, localcontext
 
 # framework
 import numpy as np
@@ -48,22 +55,24 @@ __all__ = ["exp", "log", "exp_array", "exp_reference", "log_reference"]
 
 #: Above this, exp overflows to inf (the largest x with exp(x) finite, rounded down).
 _O_THRESHOLD = float.fromhex("0x1.62e42fefa39efp+9")         # 709.782712893384
-#: Below this, exp underflows to 0 (exp(x) is below half the least subnormal).
 _U_THRESHOLD = float.fromhex("-0x1.74910d52d3051p+9")        # -745.1332191019411
-#: log 2 in two parts: the high part has 32 trailing zero bits, so k·ln2_hi is exact for |k| < 2^20.
 _LN2_HI = float.fromhex("0x1.62e42fee00000p-1")              # 6.93147180369123816490e-01
 _LN2_LO = float.fromhex("0x1.a39ef35793c76p-33")             # 1.90821492927058770002e-10
-_INV_LN2 = float.fromhex("0x1.71547652b82fep+0")             # 1.44269504088896338700e+00
-#: |x| at or below this (0.5·ln 2, high word 0x3fd62e42) needs no reduction.
-_HALF_LN2_HIGH_WORD = 0x3FD62E42
-#: exp's polynomial: R(r²) ≈ r·(e^r + 1)/(e^r − 1) on |r| ≤ 0.5·ln 2 (fdlibm P1..P5).
-_P1 = float.fromhex("0x1.555555555553ep-3")
-_P2 = float.fromhex("-0x1.6c16c16bebd93p-9")
-_P3 = float.fromhex("0x1.1566aaf25de2cp-14")
-_P4 = float.fromhex("-0x1.bbd41c5d26bf1p-20")
-_P5 = float.fromhex("0x1.6376972bea4d0p-25")
-#: 2^54 (scales a subnormal argument of log into the normal range) and 2^-1000 (exp's last step
-#: for results below 2^-1021, so that the only rounding is the final multiplication).
+# exp: N = 2^7 table entries; N/ln 2; ln 2/N in two parts (the first with 17 trailing zero bits);
+# the shift 1.5·2^52 that rounds x·N/ln 2 to an integer in the low bits of the sum
+_EXP_TABLE_BITS = 7
+_EXP_N = 1 << _EXP_TABLE_BITS
+_N_OVER_LN2 = float.fromhex("0x1.71547652b82fep+7")
+_NEG_LN2_HI_N = float.fromhex("-0x1.62e42fefa0000p-8")
+_NEG_LN2_LO_N = float.fromhex("-0x1.cf79abc9e3b3ap-47")
+_ROUND_SHIFT = float.fromhex("0x1.8p52")
+_ROUND_SHIFT_BITS = 0x4338000000000000                       # its bits
+_C2 = 1.0 / 2.0                                              # Taylor coefficients of e^r − 1
+_C3 = 1.0 / 6.0
+_C4 = 1.0 / 24.0
+_C5 = 1.0 / 120.0
+#: |x| below which e^x and every 2^m·2^(j/N) of the scheme are normal doubles.
+_EXP_NORMAL = 704.0
 _TWO54 = float.fromhex("0x1p+54")
 _TWOM1000 = float.fromhex("0x1p-1000")
 #: log's polynomial in s² with s = f/(2 + f) (fdlibm Lg1..Lg7).
@@ -75,6 +84,32 @@ _LG5 = float.fromhex("0x1.7466496cb03dep-3")
 _LG6 = float.fromhex("0x1.39a09d078c69fp-3")
 _LG7 = float.fromhex("0x1.2f112df3e5244p-3")
 _MASK32 = 0xFFFFFFFF
+
+
+def _exp_table(bits: int) -> tuple[np.ndarray, np.ndarray]:
+    """2^(j/N), j = 0 … N−1, N = 2^bits, as nearest doubles and their relative rounding errors.
+
+    From Python's :mod:`decimal` (correctly rounded ``exp`` and ``ln`` at 40 digits, then
+    ``float()``, also correctly rounded): the same table on every machine, made at import
+    (about 15 ms) instead of 256 hex literals; ``tests/test_portable_math.py`` checks it.
+    """
+    n = 1 << bits
+    hi = np.empty(n)
+    tail = np.empty(n)
+    with localcontext() as ctx:
+        ctx.prec = 40
+        ln2 = Decimal(2).ln()
+        for j in range(n):
+            v = (ln2 * j / n).exp()
+            hi[j] = float(v)
+            tail[j] = float((v - Decimal(hi[j])) / Decimal(hi[j]))
+    hi.setflags(write=False)
+    tail.setflags(write=False)
+    return hi, tail
+
+
+#: 2^(j/N) ≈ _EXP_HI[j]·(1 + _EXP_TAIL[j]), compiled into the machine code as constants.
+_EXP_HI, _EXP_TAIL = _exp_table(_EXP_TABLE_BITS)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -111,15 +146,16 @@ def _from_bits(typingctx, i):
 # exp
 # ----------------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
-def _pow2(k):
-    """2^k exactly, for -1022 <= k <= 1023 (the biased exponent written into the bits)."""
-    return _from_bits(np.int64(k + 1023) << 52)
-
-
 @njit(cache=True)
 def exp(x):
-    """e^x to within 1 ulp, with the same bits on every IEEE 754 machine.
+    """e^x to within 0.51 ulp, with the same bits on every IEEE 754 machine.
+
+    x = (k/N)·ln 2 + r with k = round(x·N/ln 2), N = 128 and |r| ≤ ln 2/256 (a Cody–Waite
+    reduction in two parts of ln 2/N), then e^x = 2^⌊k/N⌋ · 2^(j/N) · e^r with j = k mod N:
+    2^(j/N) from a table as its nearest double times (1 + its relative rounding error), e^r − 1
+    by its Taylor polynomial of degree 5 (the next term is below 2^-61 of the result). The
+    scheme of Tang (1989), in the form of the C libraries of ARM's optimized-routines, musl and
+    glibc ≥ 2.28 (without their fused multiply-adds); no division, one table read.
 
     Parameters
     ----------
@@ -130,36 +166,29 @@ def exp(x):
     float
         NaN for NaN, inf above 709.78…, 0.0 below −745.13… (and for −inf), 1.0 for ±0.
     """
-    if x != x:
-        return x + x                                  # NaN
-    if x > _O_THRESHOLD:
-        return np.inf
-    if x < _U_THRESHOLD:
-        return 0.0
-    hx = (_bits(x) >> 32) & 0x7FFFFFFF                # |x|'s high word
-    k = 0
-    hi = 0.0
-    lo = 0.0
-    if hx > _HALF_LN2_HIGH_WORD:
-        # x = k·ln2 + r, |r| <= 0.5·ln2: k rounded to nearest, r = hi − lo with hi exact
-        if x < 0.0:
-            k = int(_INV_LN2 * x - 0.5)
-        else:
-            k = int(_INV_LN2 * x + 0.5)
-        t = float(k)
-        hi = x - t * _LN2_HI
-        lo = t * _LN2_LO
-        x = hi - lo
-    t = x * x
-    c = x - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
-    if k == 0:
-        return 1.0 - ((x * c) / (c - 2.0) - x)
-    y = 1.0 - ((lo - (x * c) / (2.0 - c)) - hi)
-    if k >= -1021:
-        if k == 1024:
-            return y * 2.0 * _pow2(1023)
-        return y * _pow2(k)
-    return y * _pow2(k + 1000) * _TWOM1000
+    if not (-_EXP_NORMAL < x < _EXP_NORMAL):      # the tails (and NaN) only
+        if x != x:
+            return x + x                              # NaN
+        if x > _O_THRESHOLD:
+            return np.inf
+        if x < _U_THRESHOLD:
+            return 0.0
+    kd = _N_OVER_LN2 * x + _ROUND_SHIFT             # k in the low bits: rounded to nearest
+    k = _bits(kd) - _ROUND_SHIFT_BITS
+    kd -= _ROUND_SHIFT
+    r = x + kd * _NEG_LN2_HI_N + kd * _NEG_LN2_LO_N
+    j = k & (_EXP_N - 1)
+    m = k >> _EXP_TABLE_BITS                          # floor(k / N)
+    r2 = r * r
+    tmp = _EXP_TAIL[j] + r + r2 * (_C2 + r * _C3) + r2 * r2 * (_C4 + r * _C5)
+    if -_EXP_NORMAL < x < _EXP_NORMAL:
+        scale = _from_bits(_bits(_EXP_HI[j]) + (m << 52))
+        return scale + scale * tmp
+    if x > 0.0:                                       # 2^m alone would overflow
+        scale = _from_bits(_bits(_EXP_HI[j]) + ((m - 1) << 52))
+        return 2.0 * (scale + scale * tmp)
+    scale = _from_bits(_bits(_EXP_HI[j]) + ((m + 1000) << 52))    # a subnormal result
+    return (scale + scale * tmp) * _TWOM1000
 
 
 @njit(cache=True)
@@ -256,31 +285,30 @@ def _from_bits_py(i: int) -> float:
 def exp_reference(x: float) -> float:
     """:func:`exp` in plain Python, operation for operation (the compiled one's bits)."""
     x = float(x)
-    if x != x:
-        return x + x
-    if x > _O_THRESHOLD:
-        return float("inf")
-    if x < _U_THRESHOLD:
-        return 0.0
-    hx = (_bits_py(x) >> 32) & 0x7FFFFFFF
-    k = 0
-    hi = lo = 0.0
-    if hx > _HALF_LN2_HIGH_WORD:
-        k = int(_INV_LN2 * x - 0.5) if x < 0.0 else int(_INV_LN2 * x + 0.5)
-        t = float(k)
-        hi = x - t * _LN2_HI
-        lo = t * _LN2_LO
-        x = hi - lo
-    t = x * x
-    c = x - t * (_P1 + t * (_P2 + t * (_P3 + t * (_P4 + t * _P5))))
-    if k == 0:
-        return 1.0 - ((x * c) / (c - 2.0) - x)
-    y = 1.0 - ((lo - (x * c) / (2.0 - c)) - hi)
-    if k >= -1021:
-        if k == 1024:
-            return y * 2.0 * _from_bits_py((1023 + 1023) << 52)
-        return y * _from_bits_py((k + 1023) << 52)
-    return y * _from_bits_py((k + 1000 + 1023) << 52) * _TWOM1000
+    if not (-_EXP_NORMAL < x < _EXP_NORMAL):
+        if x != x:
+            return x + x
+        if x > _O_THRESHOLD:
+            return float("inf")
+        if x < _U_THRESHOLD:
+            return 0.0
+    kd = _N_OVER_LN2 * x + _ROUND_SHIFT
+    k = _bits_py(kd) - _ROUND_SHIFT_BITS
+    kd -= _ROUND_SHIFT
+    r = x + kd * _NEG_LN2_HI_N + kd * _NEG_LN2_LO_N
+    j = k & (_EXP_N - 1)
+    m = k >> _EXP_TABLE_BITS
+    r2 = r * r
+    tmp = float(_EXP_TAIL[j]) + r + r2 * (_C2 + r * _C3) + r2 * r2 * (_C4 + r * _C5)
+    hi = _bits_py(float(_EXP_HI[j]))
+    if -_EXP_NORMAL < x < _EXP_NORMAL:
+        scale = _from_bits_py(hi + (m << 52))
+        return scale + scale * tmp
+    if x > 0.0:
+        scale = _from_bits_py(hi + ((m - 1) << 52))
+        return 2.0 * (scale + scale * tmp)
+    scale = _from_bits_py(hi + ((m + 1000) << 52))
+    return (scale + scale * tmp) * _TWOM1000
 
 
 def log_reference(x: float) -> float:

@@ -133,8 +133,25 @@ def test_the_known_exact_values():
     for k in range(-20, 21):
         assert pm.log_reference(2.0 ** k) == k * math.log(2.0) or \
             abs(pm.log_reference(2.0 ** k) - k * math.log(2.0)) <= math.ulp(k * math.log(2.0))
-    assert pm.exp(1.0) == 2.7182818284590455          # fdlibm's exp(1): e + 1 ulp (0.59 ulp off)
+    assert pm.exp(1.0) == 2.718281828459045           # e, correctly rounded
     assert pm.exp(2.0) == math.exp(2.0)
+    for j in range(-3, 4):                            # the table's exact powers of two
+        assert pm.exp(j * math.log(2.0)) == 2.0 ** j or \
+            abs(pm.exp(j * math.log(2.0)) - 2.0 ** j) <= math.ulp(2.0 ** j)
+
+
+def test_the_exp_table_is_the_correctly_rounded_powers_of_two():
+    """Every entry: the nearest double to 2^(j/N), and a tail that brings it within 2^-100."""
+    with localcontext() as ctx:
+        ctx.prec = 60
+        ln2 = Decimal(2).ln()
+        for j in range(pm._EXP_N):
+            true = (ln2 * j / pm._EXP_N).exp()
+            hi = Decimal(float(pm._EXP_HI[j]))
+            assert abs(hi - true) <= Decimal(math.ulp(float(pm._EXP_HI[j]))) / 2, j
+            tail = Decimal(float(pm._EXP_TAIL[j]))
+            assert abs(hi * (1 + tail) - true) < true * Decimal(2) ** -100, j
+    assert pm._EXP_HI[0] == 1.0 and pm._EXP_TAIL[0] == 0.0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -178,8 +195,10 @@ def test_decision_helpers_compile_without_libm_or_fma():
                             100.0)
     assert np.isfinite(out)
     _check_compiled(_decision_helpers)
-    for f in (pm.exp, pm.log):        # called from the helpers (not IR-inlined): their own code
-        _check_compiled(f)
+    for f in (pm.exp, pm.log):        # called from the helpers (not IR-inlined): their own code,
+        fresh = njit(f.py_func)       # compiled here (machine code loaded from numba's cache
+        fresh(0.75)                   # cannot be inspected: it would pass unseen)
+        _check_compiled(fresh)
 
 
 def test_a_multiply_add_is_not_fused():
