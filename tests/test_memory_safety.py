@@ -27,7 +27,10 @@ from _shared import ROOT
 
 @pytest.mark.slow
 def test_every_compiled_index_is_in_bounds_across_the_matrix(tmp_path):
+    # NUMBA_OPT=0: an index is checked whatever LLVM's optimisation level (at 0 none of the
+    # checks can be optimised away), and the matrix takes 77 s of CPU instead of 92
     env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+           "NUMBA_OPT": "0",
            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, str(ROOT / "tests" / "_bounds_matrix.py")], cwd=ROOT,
                           env=env, capture_output=True, text=True, timeout=3600)
