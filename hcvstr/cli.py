@@ -239,7 +239,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .cohort import OutputError, WorkerDied, exit_at_next_interrupt, run_cohort
     from .protocol import resolve_protocol
 
     if args.scheduler is not None and args.scheduler != "local" and args.jobs != 1:
@@ -247,6 +246,10 @@ def _run(args: argparse.Namespace) -> int:
                           f"remote scheduler ({args.scheduler}); drop one of them")
     protocol = _load(args.protocol, args.strict).shortened(
         subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
+    # the runner (xarray, pandas, the worker pools) only for a valid protocol: a bad one is
+    # reported in half the time
+    from .cohort import OutputError, WorkerDied, exit_at_next_interrupt, run_cohort
+
     out = args.output or Path("results") / f"{resolve_protocol(args.protocol).stem}.nc"
     try:                      # a cold cache: run_cohort shows the compilation first
         run_cohort(protocol, out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
@@ -411,8 +414,6 @@ def _stored_parameter_lines(result: Path) -> list[str]:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from .cohort import check_writable
-
     if not args.result.is_file():
         raise ConfigError(f"{args.result}: no such result file (e.g. results/tmaze_reversal.nc)")
     out = args.output
@@ -420,6 +421,8 @@ def _analyze(args: argparse.Namespace) -> int:
         raise ConfigError(f"{out}: is a file; expected a report directory (e.g. -o report)")
     if out.exists() and not args.force:
         raise ConfigError(f"{out}: exists; pass --force to write the report into it")
+    from .cohort import check_writable
+
     check_writable(out / "report.md", "a report directory that can be created (e.g. -o report)")
     try:
         from hcvstr.analysis.report import write_report
