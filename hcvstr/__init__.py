@@ -9,7 +9,7 @@ with, built from one module per brain area:
 - :mod:`hcvstr.hippocampus` — place cells, the count transition model, replay store, theta sweeps;
 - :mod:`hcvstr.ventral_striatum` — softmax decision certainty and the sweep's stop rule;
 - :mod:`hcvstr.dorsal_striatum` — habit Q values, TD rules, ε-greedy action choice;
-- :mod:`hcvstr.rat` — the areas wired into one agent (seven presets, lesions), compiled loop.
+- :mod:`hcvstr.rat` — the areas wired into one agent (eight presets, lesions), compiled loop.
 """
 
 from pathlib import Path as _Path

@@ -6,7 +6,7 @@
                         [--jobs N] [--scheduler ADDRESS|local] [--force] [--quiet] [--strict]
     hcvstr validate PROTOCOL [--strict]
     hcvstr list
-    hcvstr params [PRESET] [--markdown]
+    hcvstr params [PRESET] [--markdown] [--presets]
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
     hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR | --update-committed]
@@ -128,6 +128,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="an agent preset (e.g. sarsa); without it, every parameter's readers")
     par.add_argument("--markdown", action="store_true",
                      help="print the parameter section of docs/model.md, as generated")
+    par.add_argument("--presets", action="store_true",
+                     help="print the table of each preset's own defaults (docs/model.md, "
+                          "Presets), as generated")
 
     info = sub.add_parser("info", help="summarise a result dataset")
     info.add_argument("result", metavar="RESULT.nc", type=Path)
@@ -300,17 +303,27 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _parameter_lines(protocol) -> list[str]:
-    """Each group's preset and the parameters it sets away from their defaults."""
+    """Each group's preset and the parameters it runs with away from their defaults.
+
+    A value that differs from the :class:`~hcvstr.params.AgentParams` default, or from the
+    preset's own default, is listed; one that is the preset's own default is marked
+    ``(preset)``.
+    """
     import dataclasses
 
     from .params import AgentParams
+    from .rat import PRESETS
 
     defaults = AgentParams()
     lines = ["  parameters that differ from the defaults (hcvstr params PRESET lists them all):"]
     for g in protocol.groups:
-        changed = [f"{f.name} = {_toml(getattr(g.params, f.name))}"
-                   for f in dataclasses.fields(AgentParams)
-                   if getattr(g.params, f.name) != getattr(defaults, f.name)]
+        own = PRESETS[g.algorithm].defaults
+        changed = []
+        for f in dataclasses.fields(AgentParams):
+            value = getattr(g.params, f.name)
+            if value != getattr(defaults, f.name) or (f.name in own and value != own[f.name]):
+                mark = " (preset)" if f.name in own and value == own[f.name] else ""
+                changed.append(f"{f.name} = {_toml(value)}{mark}")
         lines.append(f"    {g.name} ({g.algorithm}): {', '.join(changed) or 'none'}")
     return lines
 
@@ -337,14 +350,17 @@ def _list(args: argparse.Namespace) -> int:
 
 def _params(args: argparse.Namespace) -> int:
     from .rat import PRESETS
-    from .readers import parameter_docs, preset_parameters, readers_text
+    from .readers import parameter_docs, preset_docs, preset_parameters, readers_text
 
     if args.markdown:
         print(parameter_docs(PRESETS))
         return EXIT_OK
-    if args.preset is None:
-        import dataclasses
+    if args.presets:
+        print(preset_docs(PRESETS), end="")
+        return EXIT_OK
+    import dataclasses
 
+    if args.preset is None:
         from .params import AgentParams
 
         for f in dataclasses.fields(AgentParams):
@@ -357,6 +373,9 @@ def _params(args: argparse.Namespace) -> int:
         raise ConfigError(f"hcvstr params: PRESET: expected one of {', '.join(PRESETS)}, got "
                           f"{args.preset!r}{did_you_mean(args.preset, PRESETS)} "
                           "(e.g. hcvstr params sarsa)")
+    from .params import AgentParams
+
+    defaults = {f.name: f.default for f in dataclasses.fields(AgentParams)}
     print(f"{args.preset}: {PRESETS[args.preset].description}")
     area = None
     for row in preset_parameters(PRESETS[args.preset]):
@@ -365,7 +384,10 @@ def _params(args: argparse.Namespace) -> int:
             print(f"{area}:")
         read = "" if row["read"] == "yes" else f"  (not read{row['read'][2:]})" \
             if row["read"].startswith("no") else f"  (read only {row['read']})"
-        print(f"  {row['name']:18s} = {row['value']}{read}")
+        own = f"  (the preset's default; AgentParams': {_toml(defaults[row['name']])})" \
+            if row["preset_default"] == "yes" and row["value"] != _toml(defaults[row["name"]]) \
+            else ""
+        print(f"  {row['name']:18s} = {row['value']}{own}{read}")
     return EXIT_OK
 
 

@@ -7,6 +7,12 @@ presets read it. The same metadata drives validation (:func:`from_mapping`), the
 (:mod:`hcvstr.readers`), and the parameter tables in ``docs/model.md``, which are generated from
 it.
 
+**Where a rat's parameter values come from** is one rule, :func:`effective_params`: the value
+the user gave, else the preset's own default (:attr:`hcvstr.rat.Preset.defaults`), else the
+:class:`AgentParams` default. *Given* means a key of a mapping (a protocol's ``[agent]`` table
+merged with a group's ``agent = {...}``, or ``Rat(..., params={...})``) or a keyword passed to
+``AgentParams(...)`` (:attr:`AgentParams.given`), also when the value equals a default.
+
 Examples
 --------
 >>> from hcvstr.params import AgentParams, from_mapping
@@ -36,6 +42,7 @@ __all__ = [
     "RewardParams",
     "Settings",
     "from_mapping",
+    "effective_params",
     "describe",
     "did_you_mean",
 ]
@@ -300,10 +307,30 @@ class AgentParams:
         Each field whose metadata has a ``literal`` value takes it; ``changes`` override.
         With these settings the loop is bit-identical to hcvstr before the revision.
         """
-        kw = {f.name: f.metadata["literal"] for f in dataclasses.fields(cls)
-              if "literal" in f.metadata}
+        kw = cls.literal_values()
         kw.update(changes)
         return cls(**kw)
+
+    @classmethod
+    def literal_values(cls) -> dict[str, Any]:
+        """The ``literal`` entry of every field that has one: the paper as printed.
+
+        The defaults of the ``vte-dyna-q-printed`` preset (:data:`hcvstr.rat.PRESETS`) and of
+        :meth:`paper_literal`.
+        """
+        return {f.name: f.metadata["literal"] for f in dataclasses.fields(cls)
+                if "literal" in f.metadata}
+
+    @property
+    def given(self) -> frozenset[str]:
+        """The fields passed to the constructor (by keyword or position), defaults or not.
+
+        What :func:`effective_params` counts as the user's: a preset's own default fills only
+        the fields not given. ``AgentParams()`` gives none; :func:`from_mapping` gives the
+        mapping's keys; ``dataclasses.replace`` passes every field, so its copy gives them all
+        (it stands for itself: no preset default changes it).
+        """
+        return self._given
 
     @property
     def depth_gamma(self) -> float:
@@ -402,6 +429,27 @@ def _document(cls: type) -> None:
 
 _document(AgentParams)
 _document(RewardParams)
+
+
+def _track_given(cls: type) -> None:
+    """Make ``cls(...)`` remember which fields it was given (:attr:`AgentParams.given`).
+
+    The dataclass's generated ``__init__`` is wrapped; the names are kept in the instance's
+    ``__dict__`` (not a field: equality, hashing, ``fields()`` and the docs are unchanged; a
+    pickled copy keeps them).
+    """
+    init = cls.__init__
+    names = tuple(f.name for f in dataclasses.fields(cls))
+
+    def __init__(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        object.__setattr__(self, "_given", frozenset(names[:len(args)]) | frozenset(kwargs))
+
+    __init__.__doc__, __init__.__wrapped__ = init.__doc__, init
+    cls.__init__ = __init__
+
+
+_track_given(AgentParams)
 
 
 class Settings(NamedTuple):
@@ -551,6 +599,55 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | None, *, source: str 
             value = float(value)
         kwargs[key] = value
     return cls(**kwargs)
+
+
+def effective_params(given: AgentParams | Mapping[str, Any] | None,
+                     defaults: Mapping[str, Any] | None = None, *,
+                     source: str = "parameters", prefix: str = "") -> AgentParams:
+    """The parameters a rat runs with: the one rule for where each value comes from.
+
+    For every field of :class:`AgentParams`, in this order of precedence:
+
+    1. the value the user **gave** — a key of the mapping ``given`` (a protocol's ``[agent]``
+       table merged with its group's ``agent = {...}``, or ``Rat(..., params={...})``), or a
+       keyword of the ``AgentParams(...)`` passed as ``given`` (:attr:`AgentParams.given`),
+       also when it equals a default;
+    2. else the **preset's default** (``defaults``: :attr:`hcvstr.rat.Preset.defaults`; e.g.
+       ``dyna-q``'s last-outcome model, Sutton & Barto's);
+    3. else the :class:`AgentParams` default (the field's documented default).
+
+    So ``AgentParams()`` and a protocol without an ``[agent]`` key take every preset default,
+    and writing a key (``replay_backup = "full"``) always wins.
+
+    Parameters
+    ----------
+    given : AgentParams, mapping or None
+        The user's values; a mapping is validated as :func:`from_mapping` does.
+    defaults : mapping, optional
+        The preset's own defaults, by field name (validated values).
+    source, prefix : str
+        For the messages of a bad mapping (:func:`from_mapping`).
+
+    Returns
+    -------
+    AgentParams
+        Given the fields set by the user or the preset (:attr:`AgentParams.given`), so that
+        resolving it again for the same preset changes nothing.
+
+    Examples
+    --------
+    >>> p = effective_params({"alpha": 0.2}, {"model_memory": 1, "alpha": 0.5})
+    >>> p.alpha, p.model_memory, p.n_plan       # given, the preset's, AgentParams'
+    (0.2, 1, 20)
+    """
+    if given is None:
+        values: dict[str, Any] = {}
+    elif isinstance(given, AgentParams):
+        values = {name: getattr(given, name) for name in given.given}
+    else:
+        parsed = from_mapping(AgentParams, given, source=source, prefix=prefix)
+        values = {name: getattr(parsed, name) for name in given}
+    return AgentParams(**{**dict(defaults or {}), **values})
 
 
 def describe(cls: type) -> list[dict[str, str]]:

@@ -247,6 +247,9 @@ class Phase:
 class Group:
     """One group of subjects: an algorithm, its parameters and its lesion.
 
+    ``params`` are the values the group's rats run with: the keys written in ``[agent]`` and
+    the group's ``agent = {...}``, else the preset's own defaults, else the
+    :class:`~hcvstr.params.AgentParams` defaults (:func:`~hcvstr.params.effective_params`).
     ``lesion_from`` names the phase from whose first trial on the lesion acts (a post-training
     lesion); None: from the first trial of the run. ``rewards`` maps a phase name to this
     group's overrides of reward keys in that phase (``rewards = { <phase> = { r_goal = 0.0 } }``,
@@ -289,7 +292,8 @@ class Protocol:
     movers : tuple of Mover
         Moving obstacles.
     agent : AgentParams
-        The ``[agent]`` table's parameters (before group overrides).
+        The ``[agent]`` table's parameters (before group overrides), over the defaults of its
+        ``algorithm``'s preset (:func:`~hcvstr.params.effective_params`).
     phases : tuple of Phase
     groups : tuple of Group
     subjects : int
@@ -690,7 +694,7 @@ def parse_protocol(text: str, *, source: str = "protocol",
     agent_table = dict(ck.table(data.get("agent", {}), ("agent",), _AGENT_KEYS,
                                 'algorithm = "vte-dyna-q"'))
     algorithm = _algorithm(ck, agent_table.pop("algorithm", "vte-dyna-q"), ("agent", "algorithm"))
-    agent = _params(ck, agent_table, ("agent",))
+    agent = PRESETS[algorithm].params(_params(ck, agent_table, ("agent",)))
     maze_rewards = {k: v for k, v in data["maze"].items() if k in _REWARD_KEYS}
     phases, cues = _phases(ck, data["phases"], layout, _MazeSpec(maze_rewards, movers, moves))
     groups = _groups(ck, data["groups"], algorithm, agent_table, phases)
@@ -1002,7 +1006,8 @@ def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping,
         group_algorithm = _algorithm(ck, override.pop("algorithm", algorithm),
                                      path + ("agent", "algorithm"))
         _params(ck, override, path + ("agent",))
-        params = from_mapping(AgentParams, {**agent, **override}, source=ck.source)
+        # the keys written ([agent] and this group's) < the preset's own defaults < AgentParams'
+        params = PRESETS[group_algorithm].params({**agent, **override}, source=ck.source)
         _misplaced_in(ck, table.get("lesion"), path + ("lesion",), _LESION_KEYS)
         lesion = Lesion.from_mapping(table.get("lesion"),
                                      source=f"{ck.where(path + ('lesion',))}: "

@@ -1,21 +1,30 @@
 """The rat: hippocampus, ventral and dorsal striatum wired into one agent, and its episode loop.
 
-Seven presets share one :class:`~hcvstr.params.AgentParams` (the paper's "same parameter settings"):
+Eight presets share one :class:`~hcvstr.params.AgentParams` (the paper's "same parameter settings"):
 
-==================  =============  =====================  =========  ==========================
-preset              TD rule        action selection       certainty  Dyna replay
-==================  =============  =====================  =========  ==========================
-``sarsa``           SARSA          ε-greedy on Q(s_t, ·)  recorded   none
-``q-learning``      Q-learning     ε-greedy on Q(s_t, ·)  recorded   none
-``dyna-q``          Q-learning     ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step
-``dyna-q-plus``     Q-learning     ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step, with
-                                                                     Dyna-Q+'s bonus κ·√τ
-``vte-dyna-q``      model-based    sweep, stop when       gates the  ``n_plan`` × steps after
-                                   certain, else ε-greedy sweep      each episode
-``vte-no-certainty``model-based    sweep to Max_depth,    recorded   as ``vte-dyna-q``
-                                   then ε-greedy
-``no-sweep``        model-based    ε-greedy on Q(s_t, ·)  recorded   as ``vte-dyna-q``
-==================  =============  =====================  =========  ==========================
+======================  ===========  =====================  =========  ========================
+preset                  TD rule      action selection       certainty  Dyna replay
+======================  ===========  =====================  =========  ========================
+``sarsa``               SARSA        ε-greedy on Q(s_t, ·)  recorded   none
+``q-learning``          Q-learning   ε-greedy on Q(s_t, ·)  recorded   none
+``dyna-q``              Q-learning   ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step
+``dyna-q-plus``         Q-learning   ε-greedy on Q(s_t, ·)  recorded   ``n_plan`` per step, with
+                                                                       Dyna-Q+'s bonus κ·√τ
+``vte-dyna-q``          model-based  sweep, stop when       gates the  ``n_plan`` × steps after
+                                     certain, else ε-greedy sweep      each episode
+``vte-dyna-q-printed``  model-based  as ``vte-dyna-q``      gates the  as ``vte-dyna-q``
+                                                            sweep
+``vte-no-certainty``    model-based  sweep to Max_depth,    recorded   as ``vte-dyna-q``
+                                     then ε-greedy
+``no-sweep``            model-based  ε-greedy on Q(s_t, ·)  recorded   as ``vte-dyna-q``
+======================  ===========  =====================  =========  ========================
+
+A preset may carry its own defaults for parameters it reads (:attr:`Preset.defaults`, applied
+where the user gave no value: :func:`~hcvstr.params.effective_params`): ``dyna-q`` and
+``dyna-q-plus`` are Sutton & Barto's (2018, §8.2–8.3) by default (a last-outcome model,
+one-step sampled replay at α, no volatility: :data:`TEXTBOOK_DYNA`), and
+``vte-dyna-q-printed`` is ``vte-dyna-q`` with every parameter at its literal reading
+(:meth:`~hcvstr.params.AgentParams.paper_literal`).
 
 **Lesions are one mechanism** (:meth:`Rat._wire`): a lesion silences an area's output at the
 single point where the areas are combined into the compiled loop's inputs.
@@ -46,6 +55,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import NamedTuple
 
 # framework
@@ -88,6 +98,7 @@ from .params import (
     Settings,
     UnreadParameterWarning,
     did_you_mean,
+    effective_params,
     from_mapping,
 )
 from .readers import unread, unread_message
@@ -120,7 +131,14 @@ __all__ = ["Preset", "PRESETS", "Lesion", "Episode", "History", "Rat", "Values",
 
 @dataclass(frozen=True)
 class Preset:
-    """Which mechanisms an algorithm uses (its parameters come from :class:`AgentParams`)."""
+    """Which mechanisms an algorithm uses, and its own defaults for parameters it reads.
+
+    ``defaults`` maps :class:`AgentParams` field names to the values this preset runs with
+    when the user did not give that field (:func:`~hcvstr.params.effective_params`, the one
+    rule: given value < preset default < ``AgentParams`` default in precedence, highest
+    first); every other parameter comes from :class:`AgentParams`. Only parameters the preset
+    reads may have one (``tests/test_presets.py``).
+    """
 
     name: str
     rule: int
@@ -130,6 +148,26 @@ class Preset:
     cadence: str
     description: str
     exploration_bonus: bool = False   #: Dyna-Q+ planning (``kappa``, untried actions planned)
+    #: the preset's own defaults (read-only mapping; not part of the hash)
+    defaults: Mapping[str, object] = field(default_factory=dict, hash=False)
+
+    def __post_init__(self):
+        checked = from_mapping(AgentParams, self.defaults, source=f"preset {self.name}",
+                               prefix="defaults.")
+        object.__setattr__(self, "defaults", MappingProxyType(
+            {k: getattr(checked, k) for k in self.defaults}))
+
+    def params(self, given: AgentParams | Mapping | None = None, *,
+               source: str = "parameters") -> AgentParams:
+        """The parameters this preset runs with, given the user's (``effective_params``)."""
+        return effective_params(given, self.defaults, source=source)
+
+
+#: Sutton & Barto's (2018, §8.2) tabular Dyna-Q: the model keeps the last outcome of each
+#: (s, a); each planning step is one Q-learning update at α of one previously observed pair
+#: re-lived through the model; the model holds no volatility of terminal rewards.
+TEXTBOOK_DYNA = {"model_memory": 1, "replay_backup": "sample", "replay_alpha": None,
+                 "volatility_tau": 0.0}
 
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (
@@ -138,13 +176,20 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("q-learning", RULE_Q, False, False, False, "per-step",
            "Q-learning with the decaying ε-greedy"),
     Preset("dyna-q", RULE_Q, False, False, True, "per-step",
-           "textbook Dyna-Q: Q-learning plus n_plan model replays after every step"),
+           "textbook Dyna-Q (Sutton & Barto 2018, §8.2): Q-learning plus n_plan one-step "
+           "Q-learning replays at α of observed pairs through a last-outcome model after "
+           "every step", defaults=TEXTBOOK_DYNA),
     Preset("dyna-q-plus", RULE_Q, False, False, True, "per-step",
-           "Dyna-Q+ (Sutton 1990): Dyna-Q whose replays add the exploration bonus kappa·√τ "
-           "and plan untried actions too", exploration_bonus=True),
+           "Dyna-Q+ (Sutton 1990; Sutton & Barto 2018, §8.3): textbook Dyna-Q whose replays add "
+           "the exploration bonus kappa·√τ and plan untried actions too",
+           exploration_bonus=True, defaults=TEXTBOOK_DYNA),
     Preset("vte-dyna-q", RULE_EXPECTED, True, True, True, "per-episode",
            "Huang et al. 2024: forward sweeps gated by ventral-striatal certainty, improved "
            "ε-greedy, model-based backup, replay after each episode"),
+    Preset("vte-dyna-q-printed", RULE_EXPECTED, True, True, True, "per-episode",
+           "Huang et al. 2024 as printed: vte-dyna-q with every parameter that has a literal "
+           "reading at it (AgentParams.paper_literal())",
+           defaults=AgentParams.literal_values()),
     Preset("vte-no-certainty", RULE_EXPECTED, True, False, True, "per-episode",
            "the paper's model without certainty assessment: sweep to max_depth, then ε-greedy"),
     Preset("no-sweep", RULE_EXPECTED, False, False, True, "per-episode",
@@ -716,7 +761,11 @@ class Rat:
     algorithm : str, default="vte-dyna-q"
         One of :data:`PRESETS`.
     params : AgentParams or mapping, optional
-        Model parameters (defaults documented in :class:`~hcvstr.params.AgentParams`).
+        Model parameters. A field not given (not a key of the mapping, not a keyword of the
+        ``AgentParams(...)``) takes the preset's own default if it has one
+        (:attr:`Preset.defaults`), else the documented default of
+        :class:`~hcvstr.params.AgentParams` (:func:`~hcvstr.params.effective_params`).
+        :attr:`params` holds the values the rat runs with.
     lesion : Lesion or mapping, optional
         Areas to silence.
     rng : numpy.random.Generator
@@ -758,8 +807,7 @@ class Rat:
         if not isinstance(rng, np.random.Generator):
             raise TypeError("rng must be a numpy.random.Generator, e.g. np.random.default_rng(0)")
         given = params
-        if params is None or isinstance(params, Mapping):
-            params = from_mapping(AgentParams, params)
+        params = PRESETS[algorithm].params(given)   # given < preset default < AgentParams'
         if warn_unread and given is not None:
             for name in unread(PRESETS[algorithm], given):
                 warnings.warn(UnreadParameterWarning(unread_message(

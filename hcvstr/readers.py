@@ -11,7 +11,8 @@ table into
   stderr from ``hcvstr run``/``validate``, an error with ``--strict``);
 - the parameter section of ``docs/model.md`` (:func:`parameter_docs`; ``tests/test_docs.py``
   checks that the file holds exactly this text);
-- ``hcvstr params PRESET`` (:func:`preset_parameters`).
+- ``hcvstr params PRESET`` (:func:`preset_parameters`) and the table of the presets' own
+  defaults (:func:`preset_docs`, ``hcvstr params --presets``).
 
 "Reads" means: under some wiring of that preset (intact, or some lesion) a change of the value
 changes what the rat does or records. ``tests/test_readers.py`` checks the table against the
@@ -33,11 +34,11 @@ from typing import Any
 
 # hcvstr
 from .dorsal_striatum import RULE_EXPECTED
-from .params import AREAS, AgentParams, RewardParams
+from .params import AREAS, AgentParams, RewardParams, effective_params
 
 __all__ = ["condition", "reads", "allowed", "why_unread", "readers", "readers_text", "unread",
            "unread_message",
-           "parameter_docs", "preset_parameters"]
+           "parameter_docs", "preset_docs", "preset_parameters"]
 
 _FIELDS = {f.name: f for f in dataclasses.fields(AgentParams)}
 
@@ -147,12 +148,14 @@ def unread(preset, params: AgentParams | Mapping[str, Any]) -> list[str]:
         A mapping's keys count as set (a protocol's table, as written); an
         :class:`~hcvstr.params.AgentParams` counts the fields that differ from their defaults.
     """
+    defaults = getattr(preset, "defaults", {})
     if isinstance(params, AgentParams):
         names = [n for n, f in _FIELDS.items() if getattr(params, n) != f.default]
-        effective = params
+        given: Any = params
     else:
         names = [n for n in params if n in _FIELDS]
-        effective = AgentParams(**{n: params[n] for n in names})
+        given = {n: params[n] for n in names}
+    effective = effective_params(given, defaults)     # a read_when may hold by the preset's
     return [n for n in names if not reads(n, preset, effective)]
 
 
@@ -181,11 +184,15 @@ def unread_message(name: str, value: Any, preset_name: str, presets: Mapping[str
 def preset_parameters(preset, params: AgentParams | None = None) -> list[dict[str, str]]:
     """One row per parameter for ``hcvstr params PRESET``: name, value, area, read or not.
 
+    ``value`` is what the preset runs with: ``params`` (default: no user values, so the
+    preset's own defaults over :class:`~hcvstr.params.AgentParams`'); ``preset_default`` is
+    ``"yes"`` when that value is the preset's own default (:attr:`hcvstr.rat.Preset.defaults`).
     ``read`` is ``"yes"``, ``"no"``, ``'no with sweep_value = "lookahead"'`` (another setting
     keeps it unread) or the condition under which it is read (e.g. ``"with a dorsal_striatum
     lesion"``).
     """
-    params = AgentParams() if params is None else params
+    defaults = getattr(preset, "defaults", {})
+    params = effective_params(None, defaults) if params is None else params
     rows = []
     for area in AREAS:
         for cls in (AgentParams, RewardParams):
@@ -198,11 +205,45 @@ def preset_parameters(preset, params: AgentParams | None = None) -> list[dict[st
                     if cond is not None and not allowed(f.name, params):
                         read = "no " + why_unread(f.name, preset, "", params)
                     value = getattr(params, f.name)
+                    own = f.name in defaults and defaults[f.name] == value
                 else:
-                    read, value = "yes", f.default
+                    read, value, own = "yes", f.default, False
                 rows.append(dict(name=f.name, value=_fmt(value) if value is not None
-                                 else "unset", area=area, read=read))
+                                 else "unset", area=area, read=read,
+                                 preset_default="yes" if own else "no"))
     return rows
+
+
+def _cell(value: Any) -> str:
+    """A value in a markdown cell: TOML form, ``unset`` for None."""
+    return "unset" if value is None else _fmt(value)
+
+
+def preset_docs(presets: Mapping[str, Any]) -> str:
+    """The table of ``docs/model.md`` of each preset's own defaults, from the presets' data.
+
+    One row per parameter that some preset sets by default (:attr:`hcvstr.rat.Preset.defaults`),
+    one column per preset: the value the preset runs with when the user gives none, ``·`` where
+    that is the :class:`~hcvstr.params.AgentParams` default, ``–`` where the preset never reads
+    the parameter. ``hcvstr params --presets`` prints it; ``tests/test_docs.py`` checks that
+    ``docs/model.md`` holds exactly this text between its ``presets:begin`` and ``presets:end``
+    markers.
+    """
+    names = [n for n in _FIELDS if any(n in getattr(p, "defaults", {}) for p in presets.values())]
+    out = ["| parameter | `AgentParams` default | " + " | ".join(f"`{k}`" for k in presets) + " |",
+           "|---|---|" + "---|" * len(presets)]
+    for name in names:
+        cells = [f"`{name}`", _cell(_FIELDS[name].default)]
+        for preset in presets.values():
+            own = getattr(preset, "defaults", {})
+            if condition(name, preset) is None:
+                cells.append("–")
+            elif name in own and own[name] != _FIELDS[name].default:
+                cells.append(f"**{_cell(own[name])}**")
+            else:
+                cells.append("·")
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(out) + "\n"
 
 
 def _default_text(f: dataclasses.Field) -> str:
