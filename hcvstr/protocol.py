@@ -377,9 +377,14 @@ class Protocol:
                          n_contexts=1 + len(self.cues), source=self.source, moves=self.moves)
 
     def phase_maze(self, world: GridWorld, phase: int) -> Maze:
-        """The maze the compiled loop reads in phase ``phase`` (index) of a :meth:`world`."""
-        layout = self.phases[phase].layout
-        return world.maze if layout is None else world.maze_for(layout.free)
+        """The maze the compiled loop reads in phase ``phase`` (index) of a :meth:`world`.
+
+        The phase's own ``layout``, or ``[maze] layout`` for a phase without one: not the
+        world's cells (:attr:`state_layout`, open in *any* phase), which would open a later
+        phase's shortcut from the first trial.
+        """
+        layout = self.phases[phase].layout or self.layout
+        return world.maze_for(layout.free)
 
     def group_rewards(self, group: int, phase: int) -> RewardParams:
         """The reward parameters of group ``group`` in phase ``phase`` (indices).
