@@ -222,10 +222,11 @@ def _cell(value: Any) -> str:
 def preset_docs(presets: Mapping[str, Any]) -> str:
     """The table of ``docs/model.md`` of each preset's own defaults, from the presets' data.
 
-    One row per parameter that some preset sets by default (:attr:`hcvstr.rat.Preset.defaults`),
-    one column per preset: the value the preset runs with when the user gives none, ``·`` where
-    that is the :class:`~hcvstr.params.AgentParams` default, ``–`` where the preset never reads
-    the parameter. ``hcvstr params --presets`` prints it; ``tests/test_docs.py`` checks that
+    One row per parameter that some preset sets by default (:attr:`hcvstr.rat.Preset.defaults`)
+    to a value other than the :class:`~hcvstr.params.AgentParams` default, one column per
+    preset: the value the preset runs with when the user gives none (bold), ``·`` where that is
+    the :class:`~hcvstr.params.AgentParams` default, ``–`` where the preset never reads the
+    parameter. ``hcvstr params --presets`` prints it; ``tests/test_docs.py`` checks that
     ``docs/model.md`` holds exactly this text between its ``presets:begin`` and ``presets:end``
     markers.
     """
@@ -233,7 +234,7 @@ def preset_docs(presets: Mapping[str, Any]) -> str:
     out = ["| parameter | `AgentParams` default | " + " | ".join(f"`{k}`" for k in presets) + " |",
            "|---|---|" + "---|" * len(presets)]
     for name in names:
-        cells = [f"`{name}`", _cell(_FIELDS[name].default)]
+        cells = [name, _cell(_FIELDS[name].default)]     # (`name` is the parameter tables' row)
         for preset in presets.values():
             own = getattr(preset, "defaults", {})
             if condition(name, preset) is None:
@@ -242,6 +243,8 @@ def preset_docs(presets: Mapping[str, Any]) -> str:
                 cells.append(f"**{_cell(own[name])}**")
             else:
                 cells.append("·")
+        if not any(c.startswith("**") for c in cells):
+            continue                     # a preset default equal to AgentParams': no news
         out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(out) + "\n"
 

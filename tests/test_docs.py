@@ -9,7 +9,7 @@ from _shared import DOCS
 
 from hcvstr.params import AREAS, READ_BY, AgentParams, RewardParams
 from hcvstr.rat import PRESETS
-from hcvstr.readers import parameter_docs
+from hcvstr.readers import parameter_docs, preset_docs
 
 
 @pytest.mark.parametrize("module", ["hcvstr.params", "hcvstr.worlds", "hcvstr.dorsal_striatum",
@@ -36,6 +36,17 @@ def test_model_doc_parameters_are_generated_from_the_metadata():
         "docs/model.md: regenerate the parameter tables with `hcvstr params --markdown`"
     for f in dataclasses.fields(AgentParams):      # every field grouped by its reading area
         assert f.metadata["area"] in AREAS and f.metadata["read_by"] in READ_BY
+
+
+def test_model_doc_preset_defaults_are_generated_from_the_presets():
+    """The table of each preset's own defaults is the presets' data (hcvstr params --presets)."""
+    text = (DOCS / "model.md").read_text()
+    begin, end = "<!-- presets:begin -->\n", "<!-- presets:end -->"
+    assert text.count(begin) == 1 and text.count(end) == 1
+    written = text[text.index(begin) + len(begin):text.index(end)]
+    assert written == preset_docs(PRESETS), \
+        "docs/model.md: regenerate the presets' defaults with `hcvstr params --presets`"
+    assert "| model_memory | 0 | · | · | **1** | **1** |" in written
 
 
 def test_model_doc_lists_every_preset():

@@ -29,7 +29,7 @@ from hcvstr.protocol import (
 )
 
 SARSA = MINI.replace('algorithm = "vte-dyna-q"', 'algorithm = "sarsa"')
-READERS = "dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep"
+READERS = "dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, no-sweep"
 
 
 def _error(text: str) -> str:
@@ -145,7 +145,7 @@ def test_unread_in_a_group_and_in_a_shared_agent_table():
         parse_protocol(text, source="m.toml")
     assert [str(w.message) for w in got] == [
         "m.toml:16: agent.max_depth: not read by presets sarsa and dyna-q, so max_depth = 4 has "
-        "no effect (read by vte-dyna-q, vte-no-certainty)"]
+        "no effect (read by vte-dyna-q, vte-dyna-q-printed, vte-no-certainty)"]
 
 
 def test_a_parameter_read_only_with_another_setting():
@@ -154,8 +154,8 @@ def test_a_parameter_read_only_with_another_setting():
         parse_protocol(text, source="m.toml")
     assert [str(w.message) for w in got] == [
         'm.toml:16: agent.sweep_branch_end: not read with sweep_value = "lookahead", so '
-        'sweep_branch_end = "stop" has no effect (read by vte-dyna-q, vte-no-certainty; only '
-        'with sweep_value = "q-sum")']
+        'sweep_branch_end = "stop" has no effect (read by vte-dyna-q, vte-dyna-q-printed, '
+        'vte-no-certainty; only with sweep_value = "q-sum")']
     assert _strict(text).endswith('; remove the key or set sweep_value = "q-sum" (--strict)')
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -191,8 +191,27 @@ def test_params_command_lists_a_presets_values(capsys):
     assert main(["params", "sarsaa"]) == 2
     assert capsys.readouterr().err == (
         "hcvstr params: PRESET: expected one of sarsa, q-learning, dyna-q, dyna-q-plus, "
-        "vte-dyna-q, vte-no-certainty, no-sweep, got 'sarsaa' (did you mean 'sarsa'?) "
+        "vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, no-sweep, got 'sarsaa' "
+        "(did you mean 'sarsa'?) "
         "(e.g. hcvstr params sarsa)\n")
+
+
+def test_params_command_marks_a_presets_own_defaults(capsys):
+    assert main(["params", "dyna-q"]) == 0
+    out = capsys.readouterr().out
+    assert "  model_memory       = 1  (the preset's default; AgentParams': 0)\n" in out
+    assert "  replay_alpha       = unset  (the preset's default; AgentParams': 1.0)\n" in out
+    assert "  alpha              = 0.1\n" in out
+    assert main(["params", "--presets"]) == 0
+    assert "| replay_backup | \"full\" | – | – | **\"sample\"** |" in capsys.readouterr().out
+
+
+def test_validate_marks_a_groups_preset_defaults(capsys):
+    assert main(["validate", "huang2024_static"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert '    dyna-q (dyna-q): volatility_tau = 0.0 (preset), model_memory = 1 (preset), ' \
+           'replay_backup = "sample" (preset), replay_alpha = unset (preset)' in lines
+    assert "    sarsa (sarsa): none" in lines
 
 
 def test_validate_shows_each_groups_parameters_away_from_the_defaults(capsys):

@@ -40,12 +40,14 @@ LESIONS = {"": None, WITH_VS_LESION: {"ventral_striatum": True},
 PROBES = {
     "alpha": [0.3], "gamma": [0.8], "epsilon_start": [0.2], "epsilon_final": [0.3],
     "beta": [3.0], "max_depth": [2, 0], "sweep_cert_thr": [0.6], "sweep_gamma": [0.3],
-    "sweep_successor": ["sample"], "sweep_branch_end": ["stop"], "sweep_value": ["q-sum"],
+    "sweep_successor": ["sample"], "sweep_branch_end": ["stop"],
+    "sweep_value": ["q-sum", "lookahead"],
     "n_plan": [3, 0], "plan_cadence": ["per-step", "per-episode", "after-goal"],
-    "certainty_form": ["margin"], "beta_scale": ["fixed"], "td_scale_rate": [0.5],
-    "td_scale_floor": [3.0], "sweep_terminal": ["cached"], "volatility_tau": [3.0, 0.0],
-    "model_memory": [1, 2], "replay_backup": ["sample"], "replay_alpha": [0.2, None],
-    "certain_choice": ["greedy"], "vstr_lesion": ["stop-rule"], "vte_measure": ["sweep"],
+    "certainty_form": ["margin", "entropy"], "beta_scale": ["fixed", "td"],
+    "td_scale_rate": [0.5], "td_scale_floor": [3.0], "sweep_terminal": ["cached", "model"],
+    "volatility_tau": [3.0, 0.0], "model_memory": [1, 2], "replay_backup": ["sample", "full"],
+    "replay_alpha": [0.2, None], "certain_choice": ["greedy", "epsilon-greedy"],
+    "vstr_lesion": ["stop-rule", "evaluation"], "vte_measure": ["sweep"],
     "kappa": [0.1, 0.0],
 }
 FIELDS = [f.name for f in dataclasses.fields(AgentParams)]
@@ -93,7 +95,7 @@ def test_table_matches_behaviour(preset, name):
     pre = PRESETS[preset]
     cond = condition(name, pre)
     when = dataclasses.fields(AgentParams)[FIELDS.index(name)].metadata.get("read_when", {})
-    base = AgentParams(**when)
+    base = pre.params(AgentParams(**when))     # the preset's own defaults, every field given
     changed = [dataclasses.replace(base, **{name: v}) for v in PROBES[name]]
     if cond is None:             # never read: identical under every lesion
         for lesion in LESIONS:
@@ -120,9 +122,9 @@ def test_read_when_not_met_leaves_runs_identical(name):
     unmet = {k: next(v for v in PROBES[k] + [AgentParams().__getattribute__(k)] if v != want)
              for k, want in dataclasses.fields(AgentParams)[FIELDS.index(name)]
              .metadata["read_when"].items()}
-    base = AgentParams(**unmet)
-    assert not allowed(name, base)
     for preset in PRESETS:
+        base = PRESETS[preset].params(AgentParams(**unmet))
+        assert not allowed(name, base)
         for lesion in LESIONS:
             ref = _run(preset, base, lesion)
             for v in PROBES[name]:
@@ -152,7 +154,7 @@ def test_rat_warns_for_a_parameter_its_preset_never_reads():
         Rat(world, "sarsa", {"volatility_tau": 50.0}, rng=np.random.default_rng(0))
     assert [str(w.message) for w in got] == [
         "volatility_tau: not read by preset sarsa, so volatility_tau = 50.0 has no effect "
-        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep)"]
+        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, no-sweep)"]
     with pytest.warns(UnreadParameterWarning, match="^kappa: not read by preset dyna-q,"):
         Rat(world, "dyna-q", AgentParams(kappa=0.01), rng=np.random.default_rng(0))
     with warnings.catch_warnings():
