@@ -168,10 +168,16 @@ def _runs_habit_variant(preset: str) -> bool:
     return rat.specialise and specialises(rat._settings())
 
 
+def _effective(preset: str):
+    """The parameters hcvstr's rat of ``preset`` runs with, given ``n_plan = 20`` (the preset's
+    own defaults included: the reference does the same work, the textbook Dyna-Q's included)."""
+    return hcvstr.PRESETS[preset].params(hcvstr.AgentParams(n_plan=20))
+
+
 def _reference_contestant() -> _Contestant:
     def make(preset, seed):
         world = hcvstr.GridWorld(maze_30(), rewards={"max_steps": 2000})
-        return ReferenceAgent(world, preset, hcvstr.AgentParams(n_plan=20),
+        return ReferenceAgent(world, preset, _effective(preset),
                               rng=np.random.default_rng(seed))
     return _Contestant("reference", make)
 
@@ -456,7 +462,7 @@ def check_reference(n_seeds: int = 3) -> None:
     """The reference reproduces hcvstr: every per-episode series and the final Q tables."""
     for preset in MODEL_FREE:
         for seed in range(n_seeds):
-            p = hcvstr.AgentParams(n_plan=20)
+            p = _effective(preset)
             rat = hcvstr.Rat(hcvstr.GridWorld(maze_30(), rewards={"max_steps": 2000}), preset,
                              p, rng=np.random.default_rng(seed))
             ref = ReferenceAgent(hcvstr.GridWorld(maze_30(), rewards={"max_steps": 2000}),
