@@ -138,7 +138,9 @@ class AgentParams:
     field names the brain area that reads it and the presets that do (``hcvstr params PRESET``,
     :mod:`hcvstr.readers`). :class:`~hcvstr.rat.Rat` warns once per value it is given that its
     preset never reads (:class:`UnreadParameterWarning`; ``Rat(..., warn_unread=False)`` for a
-    deliberate shared instance).
+    deliberate shared instance). A field not given to the constructor (:attr:`given`) takes the
+    preset's own default where the preset has one (``dyna-q``'s last-outcome model, say), the
+    default below otherwise (:func:`effective_params`).
 
     The Parameters section below is generated from the fields' metadata (:func:`_numpydoc`), as
     are ``docs/model.md``'s tables: each parameter is documented once.

@@ -95,23 +95,31 @@ def test_table_matches_behaviour(preset, name):
     pre = PRESETS[preset]
     cond = condition(name, pre)
     when = dataclasses.fields(AgentParams)[FIELDS.index(name)].metadata.get("read_when", {})
-    base = pre.params(AgentParams(**when))     # the preset's own defaults, every field given
-    changed = [dataclasses.replace(base, **{name: v}) for v in PROBES[name]]
-    if cond is None:             # never read: identical under every lesion
-        for lesion in LESIONS:
-            ref = _run(preset, base, lesion)
+    # two settings of the other parameters, every field given: the preset's own defaults, and
+    # AgentParams' (a preset default may leave a parameter idle, e.g. td_scale_rate under the
+    # printed model's fixed β; the table says whether *some* setting of the preset reads it)
+    bases = list(dict.fromkeys([pre.params(AgentParams(**when)),
+                                dataclasses.replace(AgentParams(**when))]))
+    for base in bases:
+        changed = [dataclasses.replace(base, **{name: v}) for v in PROBES[name]]
+        if cond is None:         # never read: identical under every lesion
+            for lesion in LESIONS:
+                ref = _run(preset, base, lesion)
+                for p in changed:
+                    assert _same(ref, _run(preset, p, lesion)), \
+                        f"{name} = {getattr(p, name)!r} changed a {preset} run " \
+                        f"({lesion or 'intact'})"
+        elif cond:               # read only under `cond`: identical intact
+            ref = _run(preset, base, "")
             for p in changed:
-                assert _same(ref, _run(preset, p, lesion)), \
-                    f"{name} = {getattr(p, name)!r} changed a {preset} run ({lesion or 'intact'})"
+                assert _same(ref, _run(preset, p, "")), f"{preset} reads {name} intact too"
+    if cond is None:
         return
-    # read under `cond`: some probe changes the run there; intact readers must show it intact
-    ref = _run(preset, base, cond)
-    assert any(not _same(ref, _run(preset, p, cond)) for p in changed), \
+    # read under `cond`: some probe changes the run there, from one of the bases
+    assert any(not _same(_run(preset, base, cond), _run(preset, p, cond))
+               for base in bases for p in [dataclasses.replace(base, **{name: v})
+                                           for v in PROBES[name]]), \
         f"the table says {preset} reads {name} ({cond or 'intact'}), but no probe changed a run"
-    if cond:                     # ...and only then: identical intact
-        ref = _run(preset, base, "")
-        for p in changed:
-            assert _same(ref, _run(preset, p, "")), f"{preset} reads {name} intact too"
 
 
 @pytest.mark.slow
@@ -123,12 +131,14 @@ def test_read_when_not_met_leaves_runs_identical(name):
              for k, want in dataclasses.fields(AgentParams)[FIELDS.index(name)]
              .metadata["read_when"].items()}
     for preset in PRESETS:
-        base = PRESETS[preset].params(AgentParams(**unmet))
-        assert not allowed(name, base)
-        for lesion in LESIONS:
-            ref = _run(preset, base, lesion)
-            for v in PROBES[name]:
-                assert _same(ref, _run(preset, dataclasses.replace(base, **{name: v}), lesion))
+        for base in {PRESETS[preset].params(AgentParams(**unmet)),
+                     dataclasses.replace(AgentParams(**unmet))}:
+            assert not allowed(name, base)
+            for lesion in LESIONS:
+                ref = _run(preset, base, lesion)
+                for v in PROBES[name]:
+                    assert _same(ref, _run(preset, dataclasses.replace(base, **{name: v}),
+                                           lesion))
 
 
 def test_lone_sweep_reads_the_rats_settings():
