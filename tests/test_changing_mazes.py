@@ -16,7 +16,12 @@ whose second phase changes the walls (``[[phases]] layout``), 8 rats a group, ru
   100 with a shortcut open at the right end as well. Dyna-Q keeps the old path (its model holds
   no news of the gap, and ε alone does not carry it there); Dyna-Q+ finds the new one.
 
-The numbers behind each assertion (per rat, shipped seed) are in the assertion messages.
+The numbers behind each assertion (per rat) are in the assertion messages. Measured at seed
+2018: steps to the first 10 goals after the block, Dyna-Q 361, 758, 521, 2508, 3775, 9643, 1362,
+8045 (mean 3372), Dyna-Q+ 461, 733, 755, 917, 593, 764, 566, 670 (mean 682); shortest of the
+last 10 shortcut-maze trials, Dyna-Q 16 in 8 of 8 rats, Dyna-Q+ 10 in 8 of 8 (mean path 10.2–14.0).
+The assertions hold at seeds 1, 2, 3, 7 and 11 too (Dyna-Q+'s mean 532–627 against Dyna-Q's
+2156–6712; 3–6 Dyna-Q rats above 2000 steps; 8 of 8 in the shortcut maze each way).
 """
 
 from __future__ import annotations
