@@ -181,7 +181,18 @@ def _behaviour(preset, world_text, scale, goal, movers=()):
             h.traces[39]["depth"], h.traces[39]["action"], ep["total_reward"])
 
 
-@pytest.mark.parametrize("preset", list(PRESETS))
+#: The paper as printed reads β in units of Q (``beta_scale = "fixed"``): not scale-free.
+SCALE_FREE = [p for p in PRESETS if p != "vte-dyna-q-printed"]
+
+
+def test_the_printed_model_is_not_invariant_to_the_units_of_reward():
+    ref = _behaviour("vte-dyna-q-printed", TMAZE, 1.0, "A")
+    new = _behaviour("vte-dyna-q-printed", TMAZE, 8.0, "A")
+    assert any(not np.array_equal(np.asarray(r), np.asarray(n))
+               for r, n in zip(ref[:-1], new[:-1], strict=True))
+
+
+@pytest.mark.parametrize("preset", SCALE_FREE)
 @pytest.mark.parametrize("scale", [8.0, 0.25])
 def test_every_decision_is_invariant_to_the_units_of_reward(preset, scale):
     """Rewards × 2^k: every decision, sweep depth and trial bit-identical (defaults; Dyna-Q+'s
