@@ -366,6 +366,7 @@ def _params(args: argparse.Namespace) -> int:
         for f in dataclasses.fields(AgentParams):
             print(f"{f.name:18s} {f.metadata['area']:17s} read by "
                   f"{readers_text(f.name, PRESETS)}")
+        print("(the defaults each preset sets for itself: hcvstr params --presets)")
         return EXIT_OK
     if args.preset not in PRESETS:
         from .params import did_you_mean

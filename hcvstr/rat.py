@@ -134,10 +134,9 @@ class Preset:
     """Which mechanisms an algorithm uses, and its own defaults for parameters it reads.
 
     ``defaults`` maps :class:`AgentParams` field names to the values this preset runs with
-    when the user did not give that field (:func:`~hcvstr.params.effective_params`, the one
-    rule: given value < preset default < ``AgentParams`` default in precedence, highest
-    first); every other parameter comes from :class:`AgentParams`. Only parameters the preset
-    reads may have one (``tests/test_presets.py``).
+    when the user did not give that field; the one rule (:func:`~hcvstr.params.effective_params`):
+    the user's value, else the preset's default, else the ``AgentParams`` default. Only
+    parameters the preset reads may have one (``tests/test_presets.py``).
     """
 
     name: str
@@ -166,8 +165,8 @@ class Preset:
 #: Sutton & Barto's (2018, §8.2) tabular Dyna-Q: the model keeps the last outcome of each
 #: (s, a); each planning step is one Q-learning update at α of one previously observed pair
 #: re-lived through the model; the model holds no volatility of terminal rewards.
-TEXTBOOK_DYNA = {"model_memory": 1, "replay_backup": "sample", "replay_alpha": None,
-                 "volatility_tau": 0.0}
+TEXTBOOK_DYNA = MappingProxyType({"model_memory": 1, "replay_backup": "sample",
+                                  "replay_alpha": None, "volatility_tau": 0.0})
 
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (
