@@ -24,9 +24,18 @@ choices are made in one fixed order with ``rng.random()`` only:
   first observed. The book's pseudocode picks a state, then an action taken there; the two are
   the same distribution only when every visited state has had equally many actions tried. This
   is the reading hcvstr implements (uniform over observed pairs).
+
+**Dyna-Q+** (§8.3, ``kappa`` given): in planning the modelled reward gains κ√τ, τ the real
+time steps since (S, A) was last tried (0 right after trying it); actions never tried from a
+visited state are planned too, as leading back to S with reward 0 (the book's footnote), τ
+counted from the first step. The pairs planned are those of every visited state, the untried
+ones included: a state's first tried action, then its others in the order N, E, S, W (one
+fixed order; the book does not say), each once.
 """
 
 from __future__ import annotations
+
+import math
 
 MOVES = ((0, -1), (1, 0), (0, 1), (-1, 0))     # N, E, S, W
 
@@ -48,7 +57,7 @@ def parse(layout: str) -> tuple[set[tuple[int, int]], tuple[int, int], dict[str,
 
 
 class TabularDynaQ:
-    """One tabular Dyna-Q agent (Sutton & Barto 2018, §8.2) in a grid maze.
+    """One tabular Dyna-Q (§8.2) or, with ``kappa``, Dyna-Q+ (§8.3) agent in a grid maze.
 
     Parameters
     ----------
@@ -56,15 +65,21 @@ class TabularDynaQ:
         Step size, discount, exploration probability.
     n : int
         Planning updates per real step.
+    kappa : float, optional
+        Dyna-Q+'s bonus κ (reward per √step); None: Dyna-Q.
     rng : numpy.random.Generator
         Every random choice (see the module's docstring for their order).
     """
 
-    def __init__(self, *, alpha: float, gamma: float, epsilon: float, n: int, rng):
+    def __init__(self, *, alpha: float, gamma: float, epsilon: float, n: int, rng,
+                 kappa: float | None = None):
         self.alpha, self.gamma, self.epsilon, self.n, self.rng = alpha, gamma, epsilon, n, rng
+        self.kappa = kappa                   # None: Dyna-Q; a number: Dyna-Q+'s κ
         self.Q: dict[tuple[tuple[int, int], int], float] = {}
         self.model: dict[tuple[tuple[int, int], int], tuple[float, tuple[int, int], bool]] = {}
         self.observed: list[tuple[tuple[int, int], int]] = []
+        self.last_tried: dict[tuple[tuple[int, int], int], float] = {}
+        self.t = 0                           # real time steps taken before this one
 
     def q(self, s, a) -> float:
         return self.Q.get((s, a), 0.0)
@@ -99,13 +114,29 @@ class TabularDynaQ:
             else:
                 s2, done, r = s, False, r_wall
             self.update(s, a, r, s2, done)                            # (d)
-            if (s, a) not in self.model:
-                self.observed.append((s, a))
+            if self.kappa is None:
+                if (s, a) not in self.model:
+                    self.observed.append((s, a))
+            elif not any((s, b) in self.model for b in range(4)):    # Dyna-Q+: a new state
+                self.observed += [(s, a)] + [(s, b) for b in range(4) if b != a]
             self.model[(s, a)] = (r, s2, done)                        # (e)
+            self.last_tried[(s, a)] = float(self.t)
             for _ in range(self.n):                                   # (f)
                 ps, pa = self.observed[int(self.rng.random() * len(self.observed))]
-                pr, ps2, pdone = self.model[(ps, pa)]
-                self.update(ps, pa, pr, ps2, pdone)
+                if self.kappa is None:
+                    pr, ps2, pdone = self.model[(ps, pa)]
+                    self.update(ps, pa, pr, ps2, pdone)
+                    continue
+                tau = float(self.t) - self.last_tried.get((ps, pa), 0.0)
+                bonus = self.kappa * math.sqrt(max(tau, 0.0))
+                if (ps, pa) in self.model:
+                    pr, ps2, pdone = self.model[(ps, pa)]
+                    target = bonus + pr if pdone else bonus + pr + self.gamma * self.max_q(ps2)
+                else:                                                 # untried: back to S, 0
+                    target = bonus + self.gamma * self.max_q(ps)
+                q = self.q(ps, pa)
+                self.Q[(ps, pa)] = q + self.alpha * (target - q)
+            self.t += 1
             if done:
                 return t + 1, True
             s = s2

@@ -1,11 +1,14 @@
-"""The ``dyna-q`` preset is Sutton & Barto's tabular Dyna-Q (2018, §8.2) by default.
+"""The ``dyna-q`` and ``dyna-q-plus`` presets are Sutton & Barto's (2018, §8.2–8.3) by default.
 
 An independent implementation of the book's rules (``tests/_textbook_dyna.py``, pure Python,
-nothing imported from hcvstr) and hcvstr's ``dyna-q`` preset at its own defaults (no replay or
-model key given) share a generator and a maze of the book's kind (Fig. 8.2's Dyna maze: four
-moves, reward 1 at the goal and 0 otherwise, γ = 0.95, α = 0.1, ε = 0.1 fixed): every episode's
-steps and the final values agree bit for bit — through ``Rat`` and through a protocol whose
-walls change between phases (a block like Fig. 8.4's), run by :func:`hcvstr.cohort.run_protocol`.
+nothing imported from hcvstr) and hcvstr's ``dyna-q`` and ``dyna-q-plus`` presets at their own
+defaults (no replay or model key given; Dyna-Q+ at κ = 1e-3) share a generator and a maze of
+the book's kind (Fig. 8.2's Dyna maze: four moves, reward 1 at the goal and 0 otherwise,
+γ = 0.95, α = 0.1, ε = 0.1 fixed): every episode's steps and the final values agree bit for
+bit — through ``Rat`` and through a protocol whose walls change between phases (a block like
+Fig. 8.4's), run by :func:`hcvstr.cohort.run_protocol`. The one reading the comparison cannot
+check is shared by both: a planning step draws an observed (s, a) pair uniformly, where the
+book's pseudocode draws a state, then an action taken there.
 """
 
 from __future__ import annotations
@@ -34,10 +37,10 @@ BOOK_REWARDS = dict(r_goal=1.0, r_0=0.0, r_obs=0.0, lam=0.0)
 ACTION = (0, 2, 4, 6)          # the reference's N, E, S, W as hcvstr's action indices
 
 
-def _reference(layouts, episodes, rng, *, n=BOOK["n"], max_steps=2000):
+def _reference(layouts, episodes, rng, *, n=BOOK["n"], max_steps=2000, kappa=None):
     """The book's agent through consecutive phases (layout, episodes): its steps per episode."""
     agent = TabularDynaQ(alpha=BOOK["alpha"], gamma=BOOK["gamma"], epsilon=BOOK["epsilon"],
-                         n=n, rng=rng)
+                         n=n, rng=rng, kappa=kappa)
     steps = []
     for layout, k in zip(layouts, episodes, strict=True):
         free, start, places = parse(layout)
@@ -48,13 +51,17 @@ def _reference(layouts, episodes, rng, *, n=BOOK["n"], max_steps=2000):
     return agent, np.array(steps)
 
 
+@pytest.mark.parametrize("kappa", [None, 1e-3], ids=["dyna-q", "dyna-q-plus"])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_the_dyna_q_preset_is_the_books_tabular_dyna_q_bit_for_bit(seed):
+def test_the_dyna_q_preset_is_the_books_tabular_dyna_q_bit_for_bit(seed, kappa):
     world = GridWorld(DYNA_MAZE, rewards={**BOOK_REWARDS, "max_steps": 2000}, moves=4)
-    rat = Rat(world, "dyna-q", {"alpha": 0.1, "gamma": 0.95, "n_plan": 5},
-              rng=np.random.default_rng(seed))
+    given = {"alpha": 0.1, "gamma": 0.95, "n_plan": 5}
+    preset = "dyna-q" if kappa is None else "dyna-q-plus"
+    if kappa is not None:
+        given["kappa"] = kappa
+    rat = Rat(world, preset, given, rng=np.random.default_rng(seed))
     hist = rat.run(["G"] * 30, epsilons=[0.1] * 30)
-    agent, steps = _reference([DYNA_MAZE], [30], np.random.default_rng(seed))
+    agent, steps = _reference([DYNA_MAZE], [30], np.random.default_rng(seed), kappa=kappa)
     assert hist.episodes["steps"].tolist() == steps.tolist()
     assert steps[0] > 3 * steps[-5:].mean()          # it learned: not a vacuous comparison
     free, _, _ = parse(DYNA_MAZE)
@@ -129,13 +136,16 @@ seed = {seed}
 '''
 
 
+@pytest.mark.parametrize("kappa", [None, 1e-3], ids=["dyna-q", "dyna-q-plus"])
 @pytest.mark.parametrize("seed", [1, 2])
-def test_the_dyna_q_preset_follows_the_book_through_a_protocols_changing_walls(seed):
+def test_the_dyna_q_preset_follows_the_book_through_a_protocols_changing_walls(seed, kappa):
     """Through the protocol machinery (phase layouts, the subject's generator), a wall that
     moves mid-run included: the last-outcome model believes the block at the first bump."""
-    protocol = parse_protocol(_blocking_protocol("dyna-q", n_plan=5, seed=seed),
+    preset = "dyna-q" if kappa is None else "dyna-q-plus"
+    protocol = parse_protocol(_blocking_protocol(preset, n_plan=5, seed=seed, kappa=kappa),
                               source="blocking.toml")
     ds = run_protocol(protocol)
-    _, steps = _reference([BLOCK_OPEN, BLOCK_CLOSED], [20, 30], subject_rng(seed, 0, 0))
+    _, steps = _reference([BLOCK_OPEN, BLOCK_CLOSED], [20, 30], subject_rng(seed, 0, 0),
+                          kappa=kappa)
     assert ds["steps"].values[0].tolist() == steps.tolist()
     assert bool(ds["reached_goal"].values[0, -10:].all())
