@@ -144,13 +144,15 @@ class _Contestant:
 
 def _hcvstr_contestant(label: str, pkg, lesion: dict | None = None,
                        specialise: bool = True) -> _Contestant:
-    # this checkout's defaults for every parameter the other checkout knows, so that both do
-    # the same work when a default has changed since (e.g. beta)
+    # the values this checkout's rat of the preset runs with (its own defaults included) for
+    # every parameter the other checkout knows, so that both do the same work when a default
+    # has changed since (e.g. beta, or dyna-q's textbook defaults)
     known = {f.name for f in dataclasses.fields(pkg.AgentParams)}
-    ours = hcvstr.AgentParams(n_plan=20)
-    params = {f.name: getattr(ours, f.name) for f in dataclasses.fields(ours) if f.name in known}
 
     def make(preset, seed):
+        ours = _effective(preset)
+        params = {f.name: getattr(ours, f.name) for f in dataclasses.fields(ours)
+                  if f.name in known}
         world = pkg.GridWorld(maze_30(), rewards={"max_steps": 2000})
         with warnings.catch_warnings():     # every parameter is passed, read or not
             warnings.simplefilter("ignore", UserWarning)
