@@ -40,12 +40,14 @@ LESIONS = {"": None, WITH_VS_LESION: {"ventral_striatum": True},
 PROBES = {
     "alpha": [0.3], "gamma": [0.8], "epsilon_start": [0.2], "epsilon_final": [0.3],
     "beta": [3.0], "max_depth": [2, 0], "sweep_cert_thr": [0.6], "sweep_gamma": [0.3],
-    "sweep_successor": ["sample"], "sweep_branch_end": ["stop"], "sweep_value": ["q-sum"],
+    "sweep_successor": ["sample"], "sweep_branch_end": ["stop"],
+    "sweep_value": ["q-sum", "lookahead"],
     "n_plan": [3, 0], "plan_cadence": ["per-step", "per-episode", "after-goal"],
-    "certainty_form": ["margin"], "beta_scale": ["fixed"], "td_scale_rate": [0.5],
-    "td_scale_floor": [3.0], "sweep_terminal": ["cached"], "volatility_tau": [3.0, 0.0],
-    "model_memory": [1, 2], "replay_backup": ["sample"], "replay_alpha": [0.2, None],
-    "certain_choice": ["greedy"], "vstr_lesion": ["stop-rule"], "vte_measure": ["sweep"],
+    "certainty_form": ["margin", "entropy"], "beta_scale": ["fixed", "td"],
+    "td_scale_rate": [0.5], "td_scale_floor": [3.0], "sweep_terminal": ["cached", "model"],
+    "volatility_tau": [3.0, 0.0], "model_memory": [1, 2], "replay_backup": ["sample", "full"],
+    "replay_alpha": [0.2, None], "certain_choice": ["greedy", "epsilon-greedy"],
+    "vstr_lesion": ["stop-rule", "evaluation"], "vte_measure": ["sweep"],
     "kappa": [0.1, 0.0],
 }
 FIELDS = [f.name for f in dataclasses.fields(AgentParams)]
@@ -93,23 +95,31 @@ def test_table_matches_behaviour(preset, name):
     pre = PRESETS[preset]
     cond = condition(name, pre)
     when = dataclasses.fields(AgentParams)[FIELDS.index(name)].metadata.get("read_when", {})
-    base = AgentParams(**when)
-    changed = [dataclasses.replace(base, **{name: v}) for v in PROBES[name]]
-    if cond is None:             # never read: identical under every lesion
-        for lesion in LESIONS:
-            ref = _run(preset, base, lesion)
+    # two settings of the other parameters, every field given: the preset's own defaults, and
+    # AgentParams' (a preset default may leave a parameter idle, e.g. td_scale_rate under the
+    # printed model's fixed β; the table says whether *some* setting of the preset reads it)
+    bases = list(dict.fromkeys([pre.params(AgentParams(**when)),
+                                dataclasses.replace(AgentParams(**when))]))
+    for base in bases:
+        changed = [dataclasses.replace(base, **{name: v}) for v in PROBES[name]]
+        if cond is None:         # never read: identical under every lesion
+            for lesion in LESIONS:
+                ref = _run(preset, base, lesion)
+                for p in changed:
+                    assert _same(ref, _run(preset, p, lesion)), \
+                        f"{name} = {getattr(p, name)!r} changed a {preset} run " \
+                        f"({lesion or 'intact'})"
+        elif cond:               # read only under `cond`: identical intact
+            ref = _run(preset, base, "")
             for p in changed:
-                assert _same(ref, _run(preset, p, lesion)), \
-                    f"{name} = {getattr(p, name)!r} changed a {preset} run ({lesion or 'intact'})"
+                assert _same(ref, _run(preset, p, "")), f"{preset} reads {name} intact too"
+    if cond is None:
         return
-    # read under `cond`: some probe changes the run there; intact readers must show it intact
-    ref = _run(preset, base, cond)
-    assert any(not _same(ref, _run(preset, p, cond)) for p in changed), \
+    # read under `cond`: some probe changes the run there, from one of the bases
+    assert any(not _same(_run(preset, base, cond), _run(preset, p, cond))
+               for base in bases for p in [dataclasses.replace(base, **{name: v})
+                                           for v in PROBES[name]]), \
         f"the table says {preset} reads {name} ({cond or 'intact'}), but no probe changed a run"
-    if cond:                     # ...and only then: identical intact
-        ref = _run(preset, base, "")
-        for p in changed:
-            assert _same(ref, _run(preset, p, "")), f"{preset} reads {name} intact too"
 
 
 @pytest.mark.slow
@@ -120,13 +130,15 @@ def test_read_when_not_met_leaves_runs_identical(name):
     unmet = {k: next(v for v in PROBES[k] + [AgentParams().__getattribute__(k)] if v != want)
              for k, want in dataclasses.fields(AgentParams)[FIELDS.index(name)]
              .metadata["read_when"].items()}
-    base = AgentParams(**unmet)
-    assert not allowed(name, base)
     for preset in PRESETS:
-        for lesion in LESIONS:
-            ref = _run(preset, base, lesion)
-            for v in PROBES[name]:
-                assert _same(ref, _run(preset, dataclasses.replace(base, **{name: v}), lesion))
+        for base in {PRESETS[preset].params(AgentParams(**unmet)),
+                     dataclasses.replace(AgentParams(**unmet))}:
+            assert not allowed(name, base)
+            for lesion in LESIONS:
+                ref = _run(preset, base, lesion)
+                for v in PROBES[name]:
+                    assert _same(ref, _run(preset, dataclasses.replace(base, **{name: v}),
+                                           lesion))
 
 
 def test_lone_sweep_reads_the_rats_settings():
@@ -152,7 +164,7 @@ def test_rat_warns_for_a_parameter_its_preset_never_reads():
         Rat(world, "sarsa", {"volatility_tau": 50.0}, rng=np.random.default_rng(0))
     assert [str(w.message) for w in got] == [
         "volatility_tau: not read by preset sarsa, so volatility_tau = 50.0 has no effect "
-        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep)"]
+        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, no-sweep)"]
     with pytest.warns(UnreadParameterWarning, match="^kappa: not read by preset dyna-q,"):
         Rat(world, "dyna-q", AgentParams(kappa=0.01), rng=np.random.default_rng(0))
     with warnings.catch_warnings():
