@@ -91,7 +91,8 @@ READ_BY: dict[str, str] = {
     "replay": "the presets that replay (Dyna)",
     "sweep": "the presets that sweep",
     "sweep-vstr-lesion": "the presets that sweep, with a ventral_striatum lesion",
-    "gate": "the presets whose certainty gates the sweep",
+    "gate": "the presets whose certainty gates the choice (the sweep's, or, for gated-no-sweep "
+            "and gated-dyna-q, their own Q(s_t, ·)'s)",
     "bonus": "the presets with Dyna-Q+'s exploration bonus",
 }
 
@@ -266,12 +267,22 @@ class AgentParams:
                                         "unset: alpha")
     certain_choice: str = _p("epsilon-greedy", area="ventral striatum", read_by="gate", note="I",
                              symbol="", units="",
-                             check="choice:greedy|epsilon-greedy",
+                             check="choice:greedy|epsilon-greedy|greedy-if-paid|scaled-epsilon"
+                                   "|scaled-epsilon-if-paid",
                              example='"epsilon-greedy"', literal="greedy",
-                             doc="action once the sweep is certain: the best branch (Algorithm 1), "
-                                 "or ε-greedy on the branches as when uncertain (exploration "
-                                 "survives certainty, so a rat sure of an empty arm still "
-                                 "samples the others)")
+                             doc="action once the certainty gate says certain (a sweep's, or a "
+                                 "gated preset's own Q(s_t, ·)): greedy, the best branch "
+                                 "(Algorithm 1); epsilon-greedy, ε_k as when uncertain "
+                                 "(exploration survives certainty, so a rat sure of an empty "
+                                 "arm still samples the others); greedy-if-paid, the best "
+                                 "branch only if the last trial paid, else ε_k (win-stay / "
+                                 "lose-shift: a trial pays when it ends in a place with a reward "
+                                 "≥ m̄_T, the ventral striatum's running mean of the earlier "
+                                 "trial-end rewards at rate td_scale_rate; the first trial-end "
+                                 "pays, a trial cut off at max_steps does not, and on the first "
+                                 "trial nothing has paid yet); scaled-epsilon, ε_k·(1 − c), c the "
+                                 "certainty; scaled-epsilon-if-paid, ε_k·(1 − c) only if the "
+                                 "last trial paid, else ε_k")
     vstr_lesion: str = _p("evaluation", area="ventral striatum", read_by="sweep-vstr-lesion",
                           note="I",
                           symbol="", units="",
@@ -441,12 +452,16 @@ class Settings(NamedTuple):
     full_backup: bool         #: replay_backup == "full"
     replay_alpha: float       #: α_r (replay_alpha, or α)
     read_sweep: bool          #: decisions read the sweep (False: VStr lesion, "evaluation")
-    certain_greedy: bool      #: certain_choice == "greedy": commit to the best branch
+    certain_greedy: bool      #: certain_choice "greedy[-if-paid]": commit to the best branch
     vte_sweep: bool           #: vte_measure == "sweep": VTE only with a sweep beyond depth 1
     # -- changing worlds: Dyna-Q+ (defaults: off, so callers building Settings need not know) --
     model_memory: int = 0     #: M, the counts' memory (0: unbounded; hcvstr.hippocampus.forget)
     dyna_plus: bool = False   #: Dyna-Q+ planning: κ·√τ bonus, untried actions of visited states
     kappa: float = 0.0        #: κ of the Dyna-Q+ bonus (reward/√step)
+    # -- outcome-confirmed and uncertainty-scaled choice, the gate without a sweep (off) ------
+    certain_paid: bool = False    #: certain_choice "...-if-paid": certain counts after paid trials
+    certain_scaled: bool = False  #: certain_choice "scaled-epsilon...": ε_k·(1 − c) when certain
+    gate_q: bool = False      #: a preset without sweeps gated on the certainty of V(s_t, ·)
 
 
 T = TypeVar("T")

@@ -1,6 +1,6 @@
 """The rat: hippocampus, ventral and dorsal striatum wired into one agent, and its episode loop.
 
-Seven presets share one :class:`~hcvstr.params.AgentParams` (the paper's "same parameter settings"):
+Nine presets share one :class:`~hcvstr.params.AgentParams` (the paper's "same parameter settings"):
 
 ==================  =============  =====================  =========  ==========================
 preset              TD rule        action selection       certainty  Dyna replay
@@ -15,7 +15,19 @@ preset              TD rule        action selection       certainty  Dyna replay
 ``vte-no-certainty``model-based    sweep to Max_depth,    recorded   as ``vte-dyna-q``
                                    then ε-greedy
 ``no-sweep``        model-based    ε-greedy on Q(s_t, ·)  recorded   as ``vte-dyna-q``
+``gated-no-sweep``  model-based    on Q(s_t, ·): as       gates the  as ``vte-dyna-q``
+                                   ``certain_choice``     choice
+                                   once certain, else
+                                   ε-greedy
+``gated-dyna-q``    Q-learning     as ``gated-no-sweep``  gates the  as ``dyna-q``
+                                                          choice
 ==================  =============  =====================  =========  ==========================
+
+The two gated presets are ablations: the ventral-striatal gate without a sweep. Their certainty
+is that of their own Q(s_t, ·) (depth 0), their threshold ``sweep_cert_thr``, and once certain
+they choose as ``certain_choice`` says, exactly as a sweeping rat does after a certain sweep (at
+``certain_choice = "epsilon-greedy"`` a certain choice is the uncertain one, and each equals its
+ungated preset). ``vte-no-certainty`` is the converse, the sweep without the gate.
 
 **Lesions are one mechanism** (:meth:`Rat._wire`): a lesion silences an area's output at the
 single point where the areas are combined into the compiled loop's inputs.
@@ -94,10 +106,12 @@ from .readers import unread, unread_message
 from .ventral_striatum import (
     CERT_ENTROPY,
     CERT_MARGIN,
+    certain_rule,
     certainty,
     commits,
     deliberates,
     effective_beta,
+    outcome_update,
     scale_update,
 )
 from .worlds import (
@@ -149,6 +163,12 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            "the paper's model without certainty assessment: sweep to max_depth, then ε-greedy"),
     Preset("no-sweep", RULE_EXPECTED, False, False, True, "per-episode",
            "the paper's model with sweep depth 0: ε-greedy on Q(s_t, ·)"),
+    Preset("gated-no-sweep", RULE_EXPECTED, False, True, True, "per-episode",
+           "no-sweep gated on its own certainty of Q(s_t, ·): once certain it chooses as "
+           "certain_choice says (the ventral-striatal gate without a sweep)"),
+    Preset("gated-dyna-q", RULE_Q, False, True, True, "per-step",
+           "dyna-q gated on its own certainty of Q(s_t, ·): once certain it chooses as "
+           "certain_choice says (the ventral-striatal gate without a sweep)"),
 )}
 
 
@@ -218,12 +238,15 @@ class Values(NamedTuple):
 
     ``V`` is ``Q`` itself, or (dorsal striatum lesioned) the hippocampal model's r̂. ``scale``
     is the ventral striatum's running scales of the values (ū, ρ̄), by which it normalises β
-    (:func:`~hcvstr.ventral_striatum.effective_beta`).
+    (:func:`~hcvstr.ventral_striatum.effective_beta`); ``outcome`` its outcome memory, read by
+    the outcome-confirmed ``certain_choice`` readings
+    (:func:`~hcvstr.ventral_striatum.outcome_update`).
     """
 
     Q: np.ndarray      #: (n_states, 8) habit values, learned and replayed
     V: np.ndarray      #: (n_states, 8) values the decisions and sweeps read
     scale: np.ndarray  #: (2,) ū (running mean |δ|) and ρ̄ (running mean |r|)
+    outcome: np.ndarray  #: (3,) m̄_T, trials ended in a place, whether the last trial paid
 
 
 class Recorder(NamedTuple):
@@ -322,7 +345,11 @@ def _episode_loop(general: bool):
         sweep's evaluation (``st.read_sweep`` False: a ventral-striatum lesion under
         ``vstr_lesion = "evaluation"``) the sweep runs, unread, and the action is ε-greedy on
         V(s_t, ·); with ``st.certain_greedy`` False a certain sweep is followed ε-greedily too
-        (``certain_choice = "epsilon-greedy"``).
+        (``certain_choice = "epsilon-greedy"``). A gated preset without sweeps (``st.gate_q``)
+        applies the same rule to the certainty of V(s_t, ·). What a certain rat does is
+        :func:`~hcvstr.ventral_striatum.certain_rule`; its outcome-confirmed readings
+        (``st.certain_paid``) read whether the last trial paid, and the episode's end updates
+        the ventral striatum's outcome memory (:func:`~hcvstr.ventral_striatum.outcome_update`).
 
         The later mechanisms are each gated on a :class:`~hcvstr.params.Settings` flag, so that
         a preset or reading that does not use one does no work for it: the softmax's β is
@@ -372,7 +399,7 @@ def _episode_loop(general: bool):
         dyna_plus = st.dyna_plus if general else False
         cell_x, cell_y, cell_of, choosable_cell, succ, n_cells, place_id, choice_cells = maze
         mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
-        Q, V, scale = values
+        Q, V, scale, outcome = values
         counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
             last_seen, vol, pred_next, pred_reward = model
         rec_state = rec.state
@@ -392,6 +419,9 @@ def _episode_loop(general: bool):
         ev_vte = rec.ev_vte
         max_steps = rewards.max_steps
         rate = st.scale_rate
+        paid = outcome[2] > 0.0          # the last trial paid (outcome-confirmed choice)
+        ended = False                    # this trial ends in a place, with reward r_end
+        r_end = 0.0
         has_movers = mv_len.shape[0] > 0
         valid = np.zeros(8, dtype=np.bool_)
         sums = np.zeros(8)
@@ -435,16 +465,17 @@ def _episode_loop(general: bool):
                 if not st.read_sweep:
                     for i in range(8):
                         sums[i] = V[s, i]
-                certain = st.certain_greedy and commits(c, st.gate, st.vstr_on,
-                                                        st.sweep_cert_thr)
-                a = choose(sums, valid, certain, epsilon, rng)
+                certain = commits(c, st.gate, st.vstr_on, st.sweep_cert_thr)
             else:
                 for i in range(8):
                     sums[i] = V[s, i]
                 c1 = certainty(sums, valid, beta, st.cert_form) if st.vstr_on else np.nan
                 c = c1
                 depth = 0
-                a = choose(sums, valid, False, epsilon, rng)
+                certain = commits(c, st.gate_q, st.vstr_on, st.sweep_cert_thr)
+            commit, eps = certain_rule(certain, c, epsilon, paid, st.certain_greedy,
+                                       st.certain_scaled, st.certain_paid)
+            a = choose(sums, valid, commit, eps, rng)
             if pending:
                 delta = complete_sarsa(Q, ps, pa, pr, s, a, st)
                 if st.beta_td:
@@ -550,7 +581,11 @@ def _episode_loop(general: bool):
             s = s2
             if done:
                 reached = new_cell == goal_cell
+                ended = True
+                r_end = r
                 break
+        if st.certain_paid:
+            outcome_update(outcome, ended, r_end, rate)
         if learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
             _plan(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
                   pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, dyna_plus, rng)
@@ -779,6 +814,7 @@ class Rat:
                                        model_memory=params.model_memory)
         self.Q = initial_values(world.choosable)
         self.scale = np.zeros(2)          # the ventral striatum's running scales ū, ρ̄
+        self.outcome = np.zeros(3)        # ... and its outcome memory: m̄_T, trial ends, paid
         self._wire()
         self._allocate(world.rewards.max_steps)
         self._goal_cache: dict = {}
@@ -836,6 +872,9 @@ class Rat:
           hippocampal model's predicted rewards r̂;
         - ``learn_q``: whether habit values are learned and replayed at all;
         - ``vstr_on``: whether a certainty signal exists (else NaN, sweeps run to max_depth);
+        - ``gate``: whether certainty gates the choice (a sweep's stop rule and commit), and
+          ``gate_q``: for a gated preset without sweeps, on the certainty of V(s_t, ·) (never
+          for a sweeping preset at ``max_depth = 0``, which stays ε-greedy on V(s_t, ·));
         - ``read_sweep``: whether decisions read the sweep (a ventral-striatum lesion under
           ``vstr_lesion = "evaluation"`` removes its evaluation: decisions fall back to V(s_t, ·));
         - ``alive_cell`` (in the hippocampus): which states the model may encode.
@@ -847,6 +886,7 @@ class Rat:
         self.vstr_on = not les.ventral_striatum
         self.sweeping = pre.sweeps and p.max_depth >= 1
         self.gate = pre.certainty_gates and self.vstr_on
+        self.gate_q = self.gate and not pre.sweeps
         cadence = pre.cadence if p.plan_cadence == "auto" else p.plan_cadence
         self.plan_per_step = pre.plans and cadence == "per-step" and p.n_plan > 0
         self.plan_per_episode = pre.plans and cadence == "per-episode" and p.n_plan > 0
@@ -883,7 +923,11 @@ class Rat:
             vol_tau=float(p.volatility_tau),
             full_backup=p.replay_backup == "full",
             replay_alpha=float(p.alpha if p.replay_alpha is None else p.replay_alpha),
-            read_sweep=bool(self.read_sweep), certain_greedy=p.certain_choice == "greedy",
+            read_sweep=bool(self.read_sweep),
+            certain_greedy=p.certain_choice in ("greedy", "greedy-if-paid"),
+            certain_paid=p.certain_choice.endswith("-if-paid"),
+            certain_scaled=p.certain_choice.startswith("scaled-epsilon"),
+            gate_q=bool(self.gate_q),
             vte_sweep=p.vte_measure == "sweep", dyna_plus=bool(self.dyna_plus),
             kappa=float(p.kappa), model_memory=int(p.model_memory))
 
@@ -954,7 +998,7 @@ class Rat:
         if rp.max_steps > self._recorder.state.shape[0]:
             self._allocate(rp.max_steps)          # a phase with longer episodes
         movers = w.mover_state()
-        values = Values(self.Q, self.V, self.scale)
+        values = Values(self.Q, self.V, self.scale, self.outcome)
         model = self.hippocampus.model
         st = self._settings()
         block = run_block_habit if self.specialise and specialises(st) else run_block

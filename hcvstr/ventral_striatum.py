@@ -10,6 +10,12 @@ probability (Huang et al. 2024, §3.2.1 step 3)::
 The sweep stops once ``cert >= SweepCertThr`` (``sweep_cert_thr``); Stoianov et al. (2018) use the
 same stop rule with a log-ratio certainty. A lesion of this area removes the signal: the certainty
 is then NaN and the sweep always runs to ``max_depth`` (see :mod:`hcvstr.rat`).
+
+What a certain rat does is ``certain_choice`` (:func:`certain_rule`). Its outcome-confirmed
+readings keep one more piece of the ventral striatum's state, the rat's *outcome memory*
+(:func:`outcome_update`): m̄_T, the running mean of the rewards that ended its trials, and
+whether the last trial paid (ended with a reward ≥ m̄_T): win-stay / lose-shift. It lives here,
+not in the hippocampal model, so it survives a hippocampal lesion.
 """
 
 from __future__ import annotations
@@ -31,6 +37,8 @@ __all__ = [
     "softmax",
     "sweep_should_stop",
     "commits",
+    "certain_rule",
+    "outcome_update",
     "deliberates",
 ]
 
@@ -216,6 +224,70 @@ def commits(cert, gate, vstr_on, sweep_cert_thr):
     Only when certainty gates the decision (``gate``) and the ventral striatum is intact.
     """
     return gate and vstr_on and sweep_should_stop(cert, sweep_cert_thr)
+
+
+@njit(cache=True, inline="always")
+def certain_rule(certain, cert, epsilon, paid, greedy, scaled, needs_paid):
+    """How a decision follows the gate's verdict: ``(commit, ε)`` for ``choose``.
+
+    The pair goes to :func:`~hcvstr.dorsal_striatum.choose`. Uncertain, or certain after a
+    trial that did not pay where payment is needed: ``(False, ε_k)``, the choice of an
+    uncertain rat.
+
+    Parameters
+    ----------
+    certain : bool
+        The gate's verdict (:func:`commits`, or the same rule on a gated preset's Q(s_t, ·)).
+    cert : float
+        The certainty c it was given.
+    epsilon : float
+        ε_k, this episode's exploration probability.
+    paid : bool
+        Whether the rat's last trial paid (:func:`outcome_update`).
+    greedy, scaled, needs_paid : bool
+        ``certain_choice``: ``"greedy"`` (greedy), ``"epsilon-greedy"`` (none),
+        ``"greedy-if-paid"`` (greedy, needs_paid), ``"scaled-epsilon"`` (scaled),
+        ``"scaled-epsilon-if-paid"`` (scaled, needs_paid).
+
+    Returns
+    -------
+    commit : bool
+        Take the best branch (no exploration draw).
+    eps : float
+        ε of the ε-greedy choice otherwise: ε_k, or ε_k·(1 − c) when certain and ``scaled``.
+    """
+    if not certain or (needs_paid and not paid):
+        return False, epsilon
+    if scaled:
+        return False, epsilon * (1.0 - cert)
+    return greedy, epsilon
+
+
+@njit(cache=True, inline="always")
+def outcome_update(outcome, ended, r, rate):
+    """The end of a trial in the ventral striatum's outcome memory: did it pay, and m̄_T.
+
+    ``outcome[0]`` is m̄_T, the running mean of the rewards that ended trials (rate η,
+    ``td_scale_rate``; it starts at the first one, like the hippocampal model's m̄_T),
+    ``outcome[1]`` how many trials ended in a place, ``outcome[2]`` 1.0 if the last trial paid,
+    else 0.0 (all 0 before the first trial: nothing has paid yet).
+
+    A trial that ended in a place (``ended``) with reward ``r`` pays when ``r ≥ m̄_T``, the mean
+    of the *earlier* trial-end rewards; the first one pays (there is no expectation yet to fall
+    short of). A trial cut off at ``max_steps`` (not ``ended``) does not pay and leaves m̄_T as
+    it was. Multiplying every reward by c > 0 multiplies m̄_T by c and keeps every verdict.
+    """
+    if not ended:
+        outcome[2] = 0.0
+        return
+    if outcome[1] == 0.0:
+        paid = True
+        outcome[0] = r
+    else:
+        paid = r >= outcome[0]
+        outcome[0] += rate * (r - outcome[0])
+    outcome[1] += 1.0
+    outcome[2] = 1.0 if paid else 0.0
 
 
 @njit(cache=True, inline="always")

@@ -164,13 +164,15 @@ def test_shaping_gamma_follows_gamma_unless_set():
 
 # -- item 1: invariance to the units of reward ---------------------------------------------------
 
-def _behaviour(preset, world_text, scale, goal, movers=()):
+def _behaviour(preset, world_text, scale, goal, movers=(), certain_choice=None):
     rewards = {k: v * scale for k, v in dict(r_goal=10.0, r_obs=-1.0, r_0=-0.1, lam=0.08,
                                              r_wrong=-0.5).items()}
     rewards["max_steps"] = 150
     world = GridWorld(world_text, rewards=rewards, movers=list(movers))
     # Dyna-Q+'s κ is a reward (per √step): it scales with the rewards
     params = {"kappa": AgentParams().kappa * scale} if preset == "dyna-q-plus" else None
+    if certain_choice is not None:
+        params = {"certain_choice": certain_choice}
     rat = Rat(world, preset, params, rng=np.random.default_rng(7))
     terminals = [w for w in world.place_names if w not in (goal, "S")]
     h = rat.run([goal] * 40, epsilons=np.linspace(0.5, 0.01, 40),
@@ -181,16 +183,23 @@ def _behaviour(preset, world_text, scale, goal, movers=()):
             h.traces[39]["depth"], h.traces[39]["action"], ep["total_reward"])
 
 
-@pytest.mark.parametrize("preset", list(PRESETS))
+#: The readings of what a certain rat does besides the default, on the presets that read it.
+_CERTAIN = [(p, c) for c in ("greedy", "greedy-if-paid", "scaled-epsilon",
+                             "scaled-epsilon-if-paid")
+            for p in ("vte-dyna-q", "gated-no-sweep", "gated-dyna-q")]
+
+
+@pytest.mark.parametrize("preset, certain_choice", [(p, None) for p in PRESETS] + _CERTAIN)
 @pytest.mark.parametrize("scale", [8.0, 0.25])
-def test_every_decision_is_invariant_to_the_units_of_reward(preset, scale):
-    """Rewards × 2^k: every decision, sweep depth and trial bit-identical (defaults; Dyna-Q+'s
-    κ, in units of reward, scaled with them)."""
+def test_every_decision_is_invariant_to_the_units_of_reward(preset, certain_choice, scale):
+    """Rewards × 2^k: every decision, sweep depth and trial bit-identical (defaults, and each
+    certain_choice on the gated presets: "paid" compares a trial-end reward with m̄_T, in the
+    same units; Dyna-Q+'s κ, in units of reward, scaled with them)."""
     for text, goal, movers in ((TMAZE, "A", ()), (OBSTACLES, "G", ()),
                                (OBSTACLES, "G", [dict(track=[[6, 1], [6, 2]], size=[1, 1],
                                                       speed=0.5)])):
-        ref = _behaviour(preset, text, 1.0, goal, movers)
-        new = _behaviour(preset, text, scale, goal, movers)
+        ref = _behaviour(preset, text, 1.0, goal, movers, certain_choice)
+        new = _behaviour(preset, text, scale, goal, movers, certain_choice)
         for r, n in zip(ref[:-1], new[:-1], strict=True):
             np.testing.assert_array_equal(np.asarray(r), np.asarray(n))
         np.testing.assert_array_equal(ref[-1] * scale, new[-1])

@@ -29,7 +29,8 @@ from hcvstr.protocol import (
 )
 
 SARSA = MINI.replace('algorithm = "vte-dyna-q"', 'algorithm = "sarsa"')
-READERS = "dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep"
+READERS = ("dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep, gated-no-sweep, "
+           "gated-dyna-q")
 
 
 def _error(text: str) -> str:
@@ -191,7 +192,8 @@ def test_params_command_lists_a_presets_values(capsys):
     assert main(["params", "sarsaa"]) == 2
     assert capsys.readouterr().err == (
         "hcvstr params: PRESET: expected one of sarsa, q-learning, dyna-q, dyna-q-plus, "
-        "vte-dyna-q, vte-no-certainty, no-sweep, got 'sarsaa' (did you mean 'sarsa'?) "
+        "vte-dyna-q, vte-no-certainty, no-sweep, gated-no-sweep, gated-dyna-q, got 'sarsaa' "
+        "(did you mean 'sarsa'?) "
         "(e.g. hcvstr params sarsa)\n")
 
 

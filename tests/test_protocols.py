@@ -19,7 +19,8 @@ from hcvstr.worlds import shortest_path_length
 BASE = MINI
 
 AGENT_KEYS = ", ".join(["algorithm"] + [f.name for f in dataclasses.fields(AgentParams)])
-ALGORITHMS = "sarsa, q-learning, dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep"
+ALGORITHMS = ("sarsa, q-learning, dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep, "
+              "gated-no-sweep, gated-dyna-q")
 
 BAD = [  # (id, old text, new text, expected message with {f} for the file)
     ("unknown-key", 'goal = "A"', 'goall = "A"',

@@ -327,7 +327,7 @@ _MOVING = """
 #......G.#
 ##########
 """
-_HABIT = ["dyna-q", "no-sweep", "q-learning", "sarsa"]
+_HABIT = ["dyna-q", "no-sweep", "q-learning", "sarsa", "gated-no-sweep", "gated-dyna-q"]
 _LESIONS = [None, {"hippocampus": 0.5}, {"ventral_striatum": True}, {"dorsal_striatum": True}]
 _LESION_IDS = ["intact", "hpc-0.5", "vstr", "dstr"]
 
@@ -355,7 +355,7 @@ def test_the_habit_variant_runs_exactly_the_wirings_its_constants_allow(preset, 
         assert rat.encodes == (not model_free)
 
 
-@pytest.mark.parametrize("reading", ["defaults", "paper-literal", "memory-2"])
+@pytest.mark.parametrize("reading", ["defaults", "paper-literal", "memory-2", "if-paid"])
 @pytest.mark.parametrize("lesion", _LESIONS[:3], ids=_LESION_IDS[:3])
 @pytest.mark.parametrize("preset", _HABIT)
 def test_the_habit_variant_is_the_general_loop_bit_for_bit(preset, lesion, reading):
@@ -364,7 +364,8 @@ def test_the_habit_variant_is_the_general_loop_bit_for_bit(preset, lesion, readi
     episodes; the defaults, the paper-literal settings, and a model of bounded memory,
     ``model_memory``): the constants the habit variant fixes change no result."""
     params = {"defaults": AgentParams(), "paper-literal": AgentParams.paper_literal(),
-              "memory-2": AgentParams(model_memory=2)}[reading]
+              "memory-2": AgentParams(model_memory=2),
+              "if-paid": AgentParams(certain_choice="greedy-if-paid")}[reading]
     runs = []
     for specialise in (True, False):
         world = GridWorld(_MOVING, rewards={"max_steps": 60}, n_contexts=2,
@@ -388,6 +389,7 @@ def test_the_habit_variant_is_the_general_loop_bit_for_bit(preset, lesion, readi
             np.testing.assert_array_equal(ha.traces[e][k], hb.traces[e][k], err_msg=k)
     np.testing.assert_array_equal(a.Q, b.Q)
     np.testing.assert_array_equal(a.scale, b.scale)
+    np.testing.assert_array_equal(a.outcome, b.outcome)
     for x, y in zip(a.hippocampus.model, b.hippocampus.model, strict=True):
         np.testing.assert_array_equal(x, y)
     assert (a.hippocampus.n_experienced > 0) == a.encodes    # nothing reads it: not encoded

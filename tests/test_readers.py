@@ -45,7 +45,8 @@ PROBES = {
     "certainty_form": ["margin"], "beta_scale": ["fixed"], "td_scale_rate": [0.5],
     "td_scale_floor": [3.0], "sweep_terminal": ["cached"], "volatility_tau": [3.0, 0.0],
     "model_memory": [1, 2], "replay_backup": ["sample"], "replay_alpha": [0.2, None],
-    "certain_choice": ["greedy"], "vstr_lesion": ["stop-rule"], "vte_measure": ["sweep"],
+    "certain_choice": ["greedy", "greedy-if-paid", "scaled-epsilon"],
+    "vstr_lesion": ["stop-rule"], "vte_measure": ["sweep"],
     "kappa": [0.1, 0.0],
 }
 FIELDS = [f.name for f in dataclasses.fields(AgentParams)]
@@ -152,7 +153,8 @@ def test_rat_warns_for_a_parameter_its_preset_never_reads():
         Rat(world, "sarsa", {"volatility_tau": 50.0}, rng=np.random.default_rng(0))
     assert [str(w.message) for w in got] == [
         "volatility_tau: not read by preset sarsa, so volatility_tau = 50.0 has no effect "
-        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep)"]
+        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-no-certainty, no-sweep, "
+        "gated-no-sweep, gated-dyna-q)"]
     with pytest.warns(UnreadParameterWarning, match="^kappa: not read by preset dyna-q,"):
         Rat(world, "dyna-q", AgentParams(kappa=0.01), rng=np.random.default_rng(0))
     with warnings.catch_warnings():
