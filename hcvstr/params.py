@@ -277,10 +277,10 @@ class AgentParams:
                                  "arm still samples the others); greedy-if-paid, the best "
                                  "branch only if the last trial paid, else ε_k (win-stay / "
                                  "lose-shift: a trial pays when it ends in a place with a reward "
-                                 "≥ m̄_T, the ventral striatum's running mean of the earlier "
-                                 "trial-end rewards at rate td_scale_rate; the first trial-end "
-                                 "pays, a trial cut off at max_steps does not, and on the first "
-                                 "trial nothing has paid yet); scaled-epsilon, ε_k·(1 − c), c the "
+                                 "r > 0 and r ≥ m̄_T, the ventral striatum's running mean of the "
+                                 "earlier trial-end rewards at rate td_scale_rate; a trial cut off "
+                                 "at max_steps does not, and on the first trial nothing has paid "
+                                 "yet); scaled-epsilon, ε_k·(1 − c), c the "
                                  "certainty; scaled-epsilon-if-paid, ε_k·(1 − c) only if the "
                                  "last trial paid, else ε_k")
     vstr_lesion: str = _p("evaluation", area="ventral striatum", read_by="sweep-vstr-lesion",

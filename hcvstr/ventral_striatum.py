@@ -14,8 +14,8 @@ is then NaN and the sweep always runs to ``max_depth`` (see :mod:`hcvstr.rat`).
 What a certain rat does is ``certain_choice`` (:func:`certain_rule`). Its outcome-confirmed
 readings keep one more piece of the ventral striatum's state, the rat's *outcome memory*
 (:func:`outcome_update`): m̄_T, the running mean of the rewards that ended its trials, and
-whether the last trial paid (ended with a reward ≥ m̄_T): win-stay / lose-shift. It lives here,
-not in the hippocampal model, so it survives a hippocampal lesion.
+whether the last trial paid (ended with a reward r > 0, r ≥ m̄_T): win-stay / lose-shift. It
+lives here, not in the hippocampal model, so it survives a hippocampal lesion.
 """
 
 from __future__ import annotations
@@ -272,19 +272,21 @@ def outcome_update(outcome, ended, r, rate):
     ``outcome[1]`` how many trials ended in a place, ``outcome[2]`` 1.0 if the last trial paid,
     else 0.0 (all 0 before the first trial: nothing has paid yet).
 
-    A trial that ended in a place (``ended``) with reward ``r`` pays when ``r ≥ m̄_T``, the mean
-    of the *earlier* trial-end rewards; the first one pays (there is no expectation yet to fall
-    short of). A trial cut off at ``max_steps`` (not ``ended``) does not pay and leaves m̄_T as
-    it was. Multiplying every reward by c > 0 multiplies m̄_T by c and keeps every verdict.
+    A trial that ended in a place (``ended``) with reward ``r`` pays when it brought a reward,
+    ``r > 0``, no smaller than the mean of the *earlier* trial-end rewards, ``r ≥ m̄_T`` (the
+    first one: ``r > 0`` alone). A trial cut off at ``max_steps`` (not ``ended``) does not pay
+    and leaves m̄_T as it was. ``r > 0`` keeps a rat whose trials have all ended on an empty arm
+    (r = 0 = m̄_T) from taking each of them as a win and staying there; multiplying every
+    reward by c > 0 multiplies m̄_T by c and keeps every verdict.
     """
     if not ended:
         outcome[2] = 0.0
         return
     if outcome[1] == 0.0:
-        paid = True
+        paid = r > 0.0
         outcome[0] = r
     else:
-        paid = r >= outcome[0]
+        paid = r > 0.0 and r >= outcome[0]
         outcome[0] += rate * (r - outcome[0])
     outcome[1] += 1.0
     outcome[2] = 1.0 if paid else 0.0

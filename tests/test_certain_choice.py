@@ -26,13 +26,13 @@ N, E, S, W = 0, 2, 4, 6          # action indices (hcvstr.worlds: N, NE, E, SE, 
 # -- the outcome memory ---------------------------------------------------------------------------
 
 def test_outcome_memory_by_hand():
-    """m̄_T starts at the first trial-end reward; a trial pays when its reward is ≥ the mean of
-    the earlier ones; a trial cut off does not pay and leaves m̄_T alone."""
+    """m̄_T starts at the first trial-end reward; a trial pays when its reward is > 0 and ≥ the
+    mean of the earlier ones; a trial cut off does not pay and leaves m̄_T alone."""
     out = np.zeros(3)
     assert out[2] == 0.0                     # before the first trial nothing has paid
     outcome_update(out, False, -0.1, 0.05)   # cut off at max_steps (its last step cost 0.1)
     assert out.tolist() == [0.0, 0.0, 0.0]
-    outcome_update(out, True, 10.0, 0.05)    # the first trial-end: pays, starts m̄_T
+    outcome_update(out, True, 10.0, 0.05)    # the first trial-end: 10 > 0 pays, starts m̄_T
     assert out.tolist() == [10.0, 1.0, 1.0]
     outcome_update(out, True, 0.0, 0.05)     # an empty arm: 0 < 10, lose
     assert out[2] == 0.0 and out[1] == 2.0
@@ -46,8 +46,23 @@ def test_outcome_memory_by_hand():
     assert out[2] == 0.0 and out[0] == m and out[1] == 4.0
 
 
+def test_an_empty_arm_never_pays():
+    """Trials that all end on an empty arm (r = 0 = m̄_T) are losses, not wins by a tie; a
+    negative trial-end never pays, even above a lower mean."""
+    out = np.zeros(3)
+    for _ in range(3):
+        outcome_update(out, True, 0.0, 0.05)
+        assert out.tolist()[0::2] == [0.0, 0.0]
+    out = np.zeros(3)
+    outcome_update(out, True, -1.0, 0.05)
+    outcome_update(out, True, -0.5, 0.05)     # -0.5 ≥ m̄_T = -1, but nothing was paid
+    assert out[2] == 0.0 and out[0] == pytest.approx(-1.0 + 0.05 * 0.5)
+    outcome_update(out, True, 10.0, 0.05)
+    assert out[2] == 1.0
+
+
 def test_outcome_memory_is_scale_free():
-    rewards = [10.0, 0.0, -0.5, 10.0, 10.0, 0.0, 10.0]
+    rewards = [0.0, 10.0, 0.0, -0.5, 10.0, 10.0, 0.0, 10.0]
     a, b = np.zeros(3), np.zeros(3)
     for r in rewards:
         outcome_update(a, True, r, 0.05)
