@@ -20,7 +20,7 @@ BASE = MINI
 
 AGENT_KEYS = ", ".join(["algorithm"] + [f.name for f in dataclasses.fields(AgentParams)])
 ALGORITHMS = ("sarsa, q-learning, dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, "
-              "vte-no-certainty, no-sweep")
+              "vte-no-certainty, no-sweep, gated-no-sweep, gated-dyna-q")
 
 BAD = [  # (id, old text, new text, expected message with {f} for the file)
     ("unknown-key", 'goal = "A"', 'goall = "A"',

@@ -46,7 +46,8 @@ PROBES = {
     "certainty_form": ["margin", "entropy"], "beta_scale": ["fixed", "td"],
     "td_scale_rate": [0.5], "td_scale_floor": [3.0], "sweep_terminal": ["cached", "model"],
     "volatility_tau": [3.0, 0.0], "model_memory": [1, 2], "replay_backup": ["sample", "full"],
-    "replay_alpha": [0.2, None], "certain_choice": ["greedy", "epsilon-greedy"],
+    "replay_alpha": [0.2, None],
+    "certain_choice": ["greedy", "greedy-if-paid", "scaled-epsilon", "epsilon-greedy"],
     "vstr_lesion": ["stop-rule", "evaluation"], "vte_measure": ["sweep"],
     "kappa": [0.1, 0.0],
 }
@@ -164,7 +165,8 @@ def test_rat_warns_for_a_parameter_its_preset_never_reads():
         Rat(world, "sarsa", {"volatility_tau": 50.0}, rng=np.random.default_rng(0))
     assert [str(w.message) for w in got] == [
         "volatility_tau: not read by preset sarsa, so volatility_tau = 50.0 has no effect "
-        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, no-sweep)"]
+        "(read by dyna-q, dyna-q-plus, vte-dyna-q, vte-dyna-q-printed, vte-no-certainty, "
+        "no-sweep, gated-no-sweep, gated-dyna-q)"]
     with pytest.warns(UnreadParameterWarning, match="^kappa: not read by preset dyna-q,"):
         Rat(world, "dyna-q", AgentParams(kappa=0.01), rng=np.random.default_rng(0))
     with warnings.catch_warnings():
