@@ -310,7 +310,8 @@ def _episode_loop(general: bool):
     them: the forward sweep and its buffers, the record of its branches, the paths of a
     dorsal-striatum lesion, Dyna-Q+'s calls. What is left is the loop of the wirings without a
     sweep, with habit values and without Dyna-Q+ (``sarsa``, ``q-learning``, ``dyna-q``,
-    ``no-sweep``, and the sweeping presets at ``max_depth = 0``), the same operations in the
+    ``no-sweep``, ``gated-no-sweep``, ``gated-dyna-q``, and the sweeping presets at
+    ``max_depth = 0``), the same operations in the
     same order, so a run is bit-identical through either variant. The general variant reads the
     switches at run time and serves every wiring. Everything else (the certainty, encoding,
     volatility, the cadence of replay) is a run-time switch in both.

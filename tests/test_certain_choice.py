@@ -280,3 +280,18 @@ def test_the_outcome_memory_is_kept_only_when_read():
     """A rat does no work for a mechanism it does not use."""
     rat, _ = _run("vte-dyna-q", {})
     assert not rat.outcome.any()
+
+
+def test_vte_no_certainty_is_the_sweep_without_the_gate():
+    """The converse ablation: it sweeps to max_depth (no stop rule: depth below max_depth only
+    where no branch moves on) and chooses ε-greedily, whatever certain_choice says."""
+    runs = [_run("vte-no-certainty", {"certain_choice": c, "max_depth": 4}) for c in CHOICES]
+    (r0, h0) = runs[0]
+    for r, h in runs[1:]:
+        assert _actions(h) == _actions(h0)
+        np.testing.assert_array_equal(r.Q, r0.Q)
+    depth = np.concatenate([h0.traces[e]["depth"] for e in sorted(h0.traces)])
+    gated = _run("vte-dyna-q", {"max_depth": 4})[1]
+    gdepth = np.concatenate([gated.traces[e]["depth"] for e in sorted(gated.traces)])
+    assert (depth == 4).mean() > 0.9 and gdepth.mean() < depth.mean()
+    assert not r0._settings().gate
