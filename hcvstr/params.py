@@ -274,11 +274,11 @@ class AgentParams:
                                         "the learned map, so the map's news, an emptied arm, "
                                         "reaches the habit values within one replay pass); "
                                         "unset: alpha")
-    certain_choice: str = _p("epsilon-greedy", area="ventral striatum", read_by="gate", note="I",
+    certain_choice: str = _p("greedy-if-paid", area="ventral striatum", read_by="gate", note="I",
                              symbol="", units="",
                              check="choice:greedy|epsilon-greedy|greedy-if-paid|scaled-epsilon"
                                    "|scaled-epsilon-if-paid",
-                             example='"epsilon-greedy"', literal="greedy",
+                             example='"greedy-if-paid"', literal="greedy",
                              doc="action once the certainty gate says certain (a sweep's, or a "
                                  "gated preset's own Q(s_t, ·)): greedy, the best branch "
                                  "(Algorithm 1); epsilon-greedy, ε_k as when uncertain "
@@ -291,7 +291,11 @@ class AgentParams:
                                  "at max_steps does not, and on the first trial nothing has paid "
                                  "yet); scaled-epsilon, ε_k·(1 − c), c the "
                                  "certainty; scaled-epsilon-if-paid, ε_k·(1 − c) only if the "
-                                 "last trial paid, else ε_k")
+                                 "last trial paid, else ε_k. Default greedy-if-paid, chosen on "
+                                 "the unshipped tuning tasks (reproduction/tuning/"
+                                 "certain-choice.md: the tuning targets met at seeds 777-781 "
+                                 "17/17/16/18/17 against 17/16/14/16/17 for epsilon-greedy; "
+                                 "greedy alone traps serial-reversal sham rats on an empty arm)")
     vstr_lesion: str = _p("evaluation", area="ventral striatum", read_by="sweep-vstr-lesion",
                           note="I",
                           symbol="", units="",

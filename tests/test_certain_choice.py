@@ -102,7 +102,7 @@ def test_every_choice_is_a_setting():
     assert meta["check"] == "choice:" + "|".join(
         ["greedy", "epsilon-greedy", "greedy-if-paid", "scaled-epsilon",
          "scaled-epsilon-if-paid"])
-    assert meta["literal"] == "greedy" and AgentParams().certain_choice == "epsilon-greedy"
+    assert meta["literal"] == "greedy" and AgentParams().certain_choice == "greedy-if-paid"
     for c in CHOICES:
         assert c in meta["doc"]
 
@@ -201,9 +201,10 @@ def _actions(h) -> list:
 @pytest.mark.parametrize("gated, base", [("gated-no-sweep", "no-sweep"),
                                          ("gated-dyna-q", "dyna-q")])
 def test_at_epsilon_greedy_a_gated_preset_is_its_ungated_one(gated, base):
-    """certain_choice = "epsilon-greedy" (the default) makes a certain choice the uncertain
-    one: without a sweep to stop, the gate changes nothing, bit for bit."""
-    (ra, ha), (rb, hb) = _run(gated, {}), _run(base, {})
+    """certain_choice = "epsilon-greedy" makes a certain choice the uncertain one: without a
+    sweep to stop, the gate changes nothing, bit for bit."""
+    eps = {"certain_choice": "epsilon-greedy"}
+    (ra, ha), (rb, hb) = _run(gated, eps), _run(base, eps)
     for k in ha.episodes:
         np.testing.assert_array_equal(ha.episodes[k], hb.episodes[k], err_msg=k)
     assert _actions(ha) == _actions(hb)
@@ -278,8 +279,10 @@ def test_the_outcome_memory_survives_a_hippocampal_lesion(lesion):
 
 def test_the_outcome_memory_is_kept_only_when_read():
     """A rat does no work for a mechanism it does not use."""
-    rat, _ = _run("vte-dyna-q", {})
+    rat, _ = _run("vte-dyna-q", {"certain_choice": "epsilon-greedy"})
     assert not rat.outcome.any()
+    rat, _ = _run("vte-dyna-q", {})             # the default reads it
+    assert rat.outcome.any()
 
 
 def test_vte_no_certainty_is_the_sweep_without_the_gate():
