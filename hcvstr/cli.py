@@ -171,6 +171,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="a shortened run (3 subjects per group, episodes x 0.2) that checks "
                           "the pipeline, not the results")
     rep.add_argument("--force", action="store_true", help="overwrite existing datasets")
+    rep.add_argument("--quiet", action="store_true",
+                     help="no progress lines or bars (the closing summary and errors only)")
     return ap
 
 
@@ -512,7 +514,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     started = time.perf_counter()
 
     def say(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
 
     from hcvstr.cohort import OutputError, WorkerDied
 
@@ -522,7 +525,8 @@ def _reproduce(args: argparse.Namespace) -> int:
               "the datasets' .parts/ directories)")
     try:
         written = reproduce(papers, out, jobs=args.jobs, quick=args.quick, force=args.force,
-                            progress=say, allow_dirty=args.allow_dirty)
+                            progress=say, allow_dirty=args.allow_dirty,
+                            bars=False if args.quiet else None)
     except OutputError as err:
         print(f"hcvstr reproduce: {err.path}: cannot be written ({err.reason}); free space (or "
               f"fix the cause) and {resume}", file=sys.stderr)

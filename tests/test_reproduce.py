@@ -120,6 +120,16 @@ def test_existing_outputs_need_force(quick):
     assert (out / "bett2012" / "scorecard.csv").stat().st_mtime_ns == before
 
 
+@pytest.mark.slow
+def test_quiet_prints_the_summary_only(tmp_path):
+    """--quiet: no progress line or bar on stderr; the closing summary on stdout."""
+    r = hcvstr("reproduce", "tolman1930", "--quick", "--quiet", "-o", tmp_path / "out",
+               timeout=300)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert "tolman1930: " in r.stdout and "total wall time" in r.stdout
+    assert (tmp_path / "out" / "tolman1930" / "summary.md").is_file()
+
+
 @pytest.mark.parametrize("args", [
     ["reproduce", "huang2025"],
     ["reproduce"],
