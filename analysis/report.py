@@ -618,11 +618,11 @@ def write_report(dataset_path: str | Path, out_dir: str | Path, *,
     t = trial_table(ds) if trials is None else trials
     n = len(_STEPS)
     done: dict[int, _StepResult] = {}
-    for res in _results(ds, t, out, jobs):
+    for res in _results(ds, t, out, jobs):        # in completion order (workers finish apart)
         done[res.index] = res
         name = _STEPS[res.index][0]
         tag = {"ok": "", "skipped": "skipped — ", "failed": "FAILED — "}[res.status]
-        progress(f"[{res.index + 1:2d}/{n}] {name}: {tag}{res.made}")
+        progress(f"[{len(done):2d}/{n} done] {name}: {tag}{res.made}")
     r = _Report(out)
     for i in range(n):
         res, name = done[i], _STEPS[i][0]
