@@ -10,6 +10,8 @@ calls the analysis, and writes reproductions and documentation tables.
 - :mod:`hcvstr.studies.scoring` — each side of a finding as mean ± SD over rats;
 - :mod:`hcvstr.studies.reproduction_tables` — ``summary.md`` and the tables of
   ``docs/reproduction.md``, from a reproduction's files;
+- :mod:`hcvstr.studies.seeds` — the shipped protocols rerun at other ``[cohort] seed`` values, a
+  verdict per seed (``python -m hcvstr.studies.seeds``; committed tables ``reproduction/seeds/``);
 - :mod:`hcvstr.studies.tuning` — the tuning search on its own tasks
   (``hcvstr/studies/tuning_tasks/*.toml``), ``python -m hcvstr.studies.tuning``.
 
