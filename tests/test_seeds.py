@@ -16,6 +16,7 @@ from hcvstr.studies.seeds import (
     CRITERION_ID,
     DEFAULT_PROTOCOLS,
     DEFAULT_SEEDS,
+    main,
     plan,
     render_markdown,
     reversal_criterion,
@@ -135,6 +136,8 @@ def test_short_run_writes_csv_and_verdict_table(short_run):
     for (stem, seed), k in n.items():
         assert any(line.startswith("[") and f"{stem} seed {seed}: " in line
                    and f" of {k} rows reproduced" in line for line in lines)
+    assert main(["--render-only", "-o", str(out / "tables")]) == 0      # the same from the CSV
+    assert md.read_text() == text
     meta = json.loads((out / "tables" / "run.json").read_text())
     assert meta["seeds"] == [7, 11] and meta["shortened"] and len(meta["runs"]) == 4
     assert sorted(p.name for p in (out / "data").glob("*.nc")) == [
@@ -164,6 +167,7 @@ def test_existing_dataset_is_an_error_unless_reused(short_run):
     (["--protocols", "no_such_protocol", "--seeds", "7"], "no_such_protocol"),
     (["--protocols", "tmaze_reversal", "--seeds", "7,eleven"], "--seeds"),
     (["--protocols", "tmaze_reversal", "--jobs", "x"], "--jobs"),
+    (["--render-only"], "seeds.csv: no such file"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, argv, words):
     r = subprocess.run([sys.executable, "-m", "hcvstr.studies.seeds", *argv, "-o", tmp_path],
@@ -171,3 +175,16 @@ def test_bad_arguments_are_one_line_and_exit_2(tmp_path, argv, words):
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr
     assert "Traceback" not in r.stderr and not list(tmp_path.iterdir())
+
+
+def test_committed_table_is_rendered_from_the_committed_csv():
+    d = ROOT / "reproduction" / "seeds"
+    if not (d / "seeds.csv").is_file():
+        pytest.skip("no committed per-seed study")
+    table = pd.read_csv(d / "seeds.csv", keep_default_na=False, na_values=["", "nan", "NaN"])
+    meta = json.loads((d / "run.json").read_text())
+    assert (d / "seeds.md").read_text() == render_markdown(table, shortened=meta["shortened"]), (
+        "reproduction/seeds/seeds.md: regenerate with "
+        "python -m hcvstr.studies.seeds --render-only -o reproduction/seeds")
+    assert not meta["shortened"] and not meta["git_dirty"]
+    assert set(meta["seeds"]) == set(DEFAULT_SEEDS)

@@ -395,8 +395,12 @@ def render_markdown(table: pd.DataFrame, *, shortened: bool = False) -> str:
                   "the results.**", ""]
     lines += ["Each shipped protocol rerun with its `[cohort] seed` replaced (nothing else "
               "changed) and scored by the reproduction's rules (`analysis/findings.toml`; † the "
-              "extra checks of `hcvstr.studies.huang2024`; ‡ the reversal criterion). "
-              "yes = reproduced, **no** = not reproduced, n/e = not estimable.", ""]
+              "extra checks of `hcvstr.studies.huang2024`; ‡ a criterion of `hcvstr.studies."
+              f"seeds`: at least {REVERSAL_SHARE:.0%} of the rats reach the moved goal in each "
+              f"of their last {REVERSAL_LAST_TRIALS} trials, or the sham rats' accuracy is at "
+              f"least {SHAM_ACCURACY:g}). yes = reproduced, **no** = not reproduced, n/e = not "
+              "estimable. The protocol's own seed (shipped) is shown, not counted in \"held "
+              "at\". Regenerate with `python -m hcvstr.studies.seeds --shipped -o DIR`.", ""]
     for stem, d in table.groupby("protocol", sort=False):
         own = sorted({int(s) for s in d.loc[d["shipped"], "seed"]})
         seeds = own + list(dict.fromkeys(int(s) for s in d.loc[~d["shipped"], "seed"]))
@@ -448,6 +452,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
+def _render_only(out: Path) -> int:
+    """Rewrite ``seeds.md`` from ``seeds.csv`` and ``run.json`` (e.g. after a wording change)."""
+    csv, meta = out / "seeds.csv", out / "run.json"
+    if not csv.is_file():
+        raise ConfigError(f"{csv}: no such file; expected the seeds.csv of a finished study "
+                          "(e.g. -o reproduction/seeds)")
+    shortened = bool(json.loads(meta.read_text(encoding="utf-8")).get("shortened")
+                     if meta.is_file() else False)
+    table = pd.read_csv(csv, keep_default_na=False, na_values=["", "nan", "NaN"])
+    (out / "seeds.md").write_text(render_markdown(table, shortened=shortened), encoding="utf-8")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hcvstr.studies.seeds``; exit status 0, or 2 on bad input."""
     ap = _Parser(prog="python -m hcvstr.studies.seeds",
@@ -471,11 +488,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="score an existing dataset of the same protocol, seed and size")
     ap.add_argument("--shipped", action="store_true",
                     help="also run each protocol at its own seed (shown, not counted)")
+    ap.add_argument("--render-only", action="store_true",
+                    help="only rewrite DIR/seeds.md from DIR/seeds.csv (no run)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
     try:
         if args.jobs < 1:
             raise ConfigError(f"--jobs: expected an integer >= 1, got {args.jobs}")
+        if args.render_only:
+            return _render_only(args.output)
         from .runner import QUICK_SCALE, QUICK_SUBJECTS
 
         run_seeds(_words(args.protocols), _seeds(args.seeds), args.output,
