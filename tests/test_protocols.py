@@ -261,7 +261,44 @@ def test_huang_mazes_best_path_is_70_to_78_steps(name):
     assert 70 <= shortest_path_length(lay.free, lay.start, lay.places["G"]) <= 78
     assert p.n_episodes == 1500 and p.subjects == 10
     assert [g.algorithm for g in p.groups] == ["sarsa", "dyna-q", "vte-no-certainty",
-                                               "vte-dyna-q"]
+                                               "vte-dyna-q", *CONTROLS["huang"]]
+
+
+#: The controls of the model, after the paper's groups (so that those keep their seeds).
+CONTROLS = {"tmaze": ["gated-no-sweep", "vte-dyna-q-printed"],
+            "huang": ["gated-dyna-q", "gated-no-sweep", "vte-dyna-q-printed"]}
+_CONTROLLED = {"tmaze_sweep_vs_nosweep": (["vte-dyna-q", "no-sweep"], CONTROLS["tmaze"]),
+               "huang2024_static": (["sarsa", "dyna-q", "vte-no-certainty", "vte-dyna-q"],
+                                    CONTROLS["huang"]),
+               "huang2024_dynamic": (["sarsa", "dyna-q", "vte-no-certainty", "vte-dyna-q"],
+                                     CONTROLS["huang"])}
+
+
+@pytest.mark.parametrize("name", sorted(_CONTROLLED))
+def test_controls_follow_the_papers_groups_and_share_the_agent_table(name):
+    """The paper's groups come first, as before the controls (a rat's seed derives from its
+    group's position); a certain_choice written in [agent] reaches the model and every gated
+    control alike, so that the ablation runs the model's choice rule."""
+    paper, controls = _CONTROLLED[name]
+    p = load_protocol(name)
+    assert [g.name for g in p.groups] == [*paper, *controls]
+    assert all(g.name == g.algorithm for g in p.groups)       # the findings' by = "algorithm"
+    text = p.text.replace("[agent]\n", '[agent]\ncertain_choice = "greedy-if-paid"\n', 1)
+    groups = {g.name: g for g in parse_protocol(text, source=f"{name}.toml").groups}
+    for g in ("vte-dyna-q", *[c for c in controls if c.startswith("gated-")]):
+        assert groups[g].params.certain_choice == "greedy-if-paid", g
+    shipped = {g.name: g.params.certain_choice for g in p.groups}
+    assert {shipped[g] for g in ("vte-dyna-q", *controls) if g.startswith(("vte-dyna-q",
+                                                                         "gated-"))
+            and g != "vte-dyna-q-printed"} == {shipped["vte-dyna-q"]}
+
+
+@pytest.mark.parametrize("name", sorted(_CONTROLLED))
+def test_the_printed_group_runs_every_literal_value(name):
+    """Nothing in the shipped [agent] tables overrides a literal reading of the printed model."""
+    printed = next(g for g in load_protocol(name).groups if g.algorithm == "vte-dyna-q-printed")
+    for key, value in AgentParams.literal_values().items():
+        assert getattr(printed.params, key) == value, key
 
 
 def test_huang_dynamic_has_three_half_speed_3x3_movers():
