@@ -13,6 +13,14 @@ that decides — stated before any data is seen:
 Everything in the scorecard is computed from the data; a finding whose data are missing is
 ``"not tested"`` with the reason, never ``"yes"``.
 
+A finding may instead be a **control of another** (its ``role``): ``ablates = "<id>"`` tests the
+claim ``<id>`` against a group that keeps one candidate cause, its ``component`` (e.g. the
+model against a rat with the ventral-striatal gate but no sweep); ``variant_of = "<id>"``
+tests the same claim on a variant of the model (``component``: e.g. the paper's model as
+printed). A control is tested by the same rule, shown beside its claim with its verdict in
+words (:func:`reading`: "carried by the ventral-striatal gate" when the claim holds but not
+against the control), and never counted in a paper's "k of n reproduced" (:func:`counted`).
+
 Examples
 --------
 >>> card = scorecard(ds)  # doctest: +SKIP
@@ -50,6 +58,9 @@ __all__ = [
     "evaluate",
     "scorecard",
     "score_findings",
+    "reading",
+    "counted",
+    "ROLES",
 ]
 
 #: The shipped findings.
@@ -63,14 +74,21 @@ _BINARY = ("binomial", "fisher")
 _EXPECTED = ("greater", "less", "equivalent")
 _KEYS = ("id", "citation", "claim", "protocol", "protocol_file", "by", "groups", "levels",
          "where", "measure", "summary", "test", "expected", "margin", "margin_units", "alpha",
-         "family", "needs", "success", "chance")
+         "family", "needs", "success", "chance", "ablates", "variant_of", "component")
+#: What a scorecard row is: a counted claim, an ablation of one, or the claim on a variant.
+ROLES = ("claim", "ablation", "variant")
+_EXAMPLE = {"component": "ventral-striatal gate"}
+#: The note of a per-rat test without variance (every rat of each side the same): an exact
+#: difference, decided by its sign (``stats.welch``, ``stats.paired``).
+EXACT_NOTE = "no variance: every rat"
 _SPECIAL = ("first", "last", "first_fraction", "last_fraction", "episode_min", "episode_max")
 
 #: Columns of the scorecard.
 SCORECARD_COLUMNS = ("id", "citation", "claim", "dataset", "protocol_file", "contrast", "measure",
                      "expected", "test", "formula", "estimate", "ci_low", "ci_high", "ci_level",
                      "statistic", "df", "p", "p_adjusted", "margin", "effect_size",
-                     "effect_size_name", "n_subjects", "n_obs", "rule", "reproduced", "note")
+                     "effect_size_name", "n_subjects", "n_obs", "rule", "reproduced", "note",
+                     "role", "of", "component", "reading")
 
 
 @dataclass(frozen=True)
@@ -97,6 +115,19 @@ class Finding:
     needs: str = ""
     success: str = ""
     chance: float = float("nan")
+    ablates: str = ""
+    variant_of: str = ""
+    component: str = ""
+
+    @property
+    def role(self) -> str:
+        """``"claim"`` (counted), ``"ablation"`` (``ablates``) or ``"variant"`` (``variant_of``)."""
+        return "ablation" if self.ablates else "variant" if self.variant_of else "claim"
+
+    @property
+    def of(self) -> str:
+        """The id of the claim this row belongs to (its own id for a claim)."""
+        return self.ablates or self.variant_of or self.id
 
     @property
     def kind(self) -> str:
@@ -157,6 +188,20 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         raise _fail(source, fid, "levels", "two tables with a `where` selection", levels,
                     'levels = [{ label = "pre", where = { trial_type = "pre" } }, '
                     '{ label = "post", where = { trial_type = "post" } }]')
+    for key in ("ablates", "variant_of", "component"):
+        if key in raw and (not isinstance(raw[key], str) or not raw[key]):
+            raise _fail(source, fid, key, "a non-empty string", raw[key],
+                        f'{key} = "{_EXAMPLE.get(key, "<id of the claim>")}"')
+    if "ablates" in raw and "variant_of" in raw:
+        raise _fail(source, fid, "variant_of", "either ablates or variant_of, not both",
+                    raw["variant_of"], 'ablates = "<id of the claim>"')
+    if ("ablates" in raw or "variant_of" in raw) and "component" not in raw:
+        raise _fail(source, fid, "component", "what the control keeps or varies, with "
+                    "ablates or variant_of", None, 'component = "ventral-striatal gate"')
+    if "component" in raw and not ("ablates" in raw or "variant_of" in raw):
+        raise _fail(source, fid, "component", "no component without ablates or variant_of",
+                    raw["component"], 'ablates = "<id of the claim>", component = '
+                    '"ventral-striatal gate"')
     f = Finding(
         id=fid, citation=raw["citation"], claim=raw["claim"], protocol=raw["protocol"],
         measure=raw["measure"], test=raw["test"], expected=raw["expected"],
@@ -168,7 +213,9 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         margin=float(raw.get("margin", float("nan"))),
         margin_units=raw.get("margin_units", "absolute"), alpha=float(raw.get("alpha", 0.05)),
         family=raw.get("family", ""), needs=raw.get("needs", ""),
-        success=str(raw.get("success", "")), chance=float(raw.get("chance", float("nan"))))
+        success=str(raw.get("success", "")), chance=float(raw.get("chance", float("nan"))),
+        ablates=raw.get("ablates", ""), variant_of=raw.get("variant_of", ""),
+        component=raw.get("component", ""))
     _check_design(f, source)
     return f
 
@@ -234,7 +281,83 @@ def load_findings(path: str | Path | None = None) -> list[Finding]:
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup:
         raise ConfigError(f"{p}: finding id '{dup}' appears twice; ids must be unique")
+    _check_controls(found, str(p))
     return found
+
+
+def _check_controls(found: Sequence[Finding], source: str) -> None:
+    """An ablation or variant names a claim of the same file and protocol, and no claim's family.
+
+    A control sharing a claim's Holm family would change the claim's adjusted p value.
+    """
+    by_id = {f.id: f for f in found}
+    claim_families = {f.family for f in found if f.role == "claim" and f.family}
+    for f in found:
+        if f.role == "claim":
+            continue
+        key = "ablates" if f.ablates else "variant_of"
+        target = by_id.get(f.of)
+        if target is None:
+            claims = [g.id for g in found if g.role == "claim"]
+            raise ConfigError(f"{source}: finding '{f.id}': {key}: expected the id of a claim "
+                              f"in this file, got {f.of!r}{did_you_mean(f.of, claims)}")
+        if target.role != "claim":
+            raise _fail(source, f.id, key, "the id of a claim (not of another ablation or "
+                        "variant)", f.of, f'{key} = "{target.of}"')
+        if normalise_name(target.protocol) != normalise_name(f.protocol):
+            raise _fail(source, f.id, "protocol", f"the protocol of the claim it tests "
+                        f"('{target.protocol}')", f.protocol, f'protocol = "{target.protocol}"')
+        if f.family in claim_families:
+            raise _fail(source, f.id, "family", "a family of no counted finding (a control "
+                        "would change the claims' Holm adjustment)", f.family,
+                        f'family = "{f.family}-controls"')
+
+
+def counted(card: pd.DataFrame) -> pd.DataFrame:
+    """The rows of a scorecard that count in "k of n reproduced": the claims.
+
+    A scorecard without a ``role`` column (written before controls existed) is all claims.
+    """
+    if "role" not in card:
+        return card
+    role = card["role"].fillna("").astype(str)
+    return card[(role == "claim") | (role == "")]
+
+
+def reading(role: str, component: str, control: str, verdict: str, claim_verdict: str) -> str:
+    """A control's verdict in words, given its own and its claim's verdict.
+
+    Parameters
+    ----------
+    role : str
+        ``"ablation"`` or ``"variant"`` (a claim has no reading: ``""``).
+    component : str
+        What the control group keeps (ablation), or the variant's name.
+    control : str
+        The control's side of the contrast (e.g. its second group), named in the words.
+    verdict, claim_verdict : str
+        ``"yes"``, ``"no"`` or ``"not tested"`` of the control and of its claim.
+
+    Examples
+    --------
+    >>> reading("ablation", "ventral-striatal gate", "gated-no-sweep", "no", "yes")
+    'carried by the ventral-striatal gate: not reproduced against gated-no-sweep, which has it'
+    >>> reading("variant", "the paper's model as printed", "no-sweep", "yes", "no")
+    "holds for the paper's model as printed"
+    """
+    if role == "claim" or not role:
+        return ""
+    if verdict not in ("yes", "no"):
+        return "not tested"
+    if role == "variant":
+        return f"{'holds' if verdict == 'yes' else 'does not hold'} for {component}"
+    if verdict == "yes":
+        return (f"not carried by the {component} alone: reproduced against {control} too"
+                + ("" if claim_verdict == "yes" else " (the claim itself is not reproduced)"))
+    if claim_verdict == "yes":
+        return f"carried by the {component}: not reproduced against {control}, which has it"
+    return f"not reproduced against {control}" + (" either" if claim_verdict == "no" else "")
+
 
 
 # ----------------------------------------------------------------------------------------------
@@ -401,7 +524,8 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
                                         if f.test in _PER_RAT else
                                         f"per-rat first selected trial: {f.measure}"
                                         if f.test in _BINARY else f.measure),
-                               test=f.test, rule=f.rule, note="", margin=np.nan)
+                               test=f.test, rule=f.rule, note="", margin=np.nan,
+                               role=f.role, of=f.of, component=f.component, reading="")
     try:
         a, b = _parts(f, trials)
         if f.test == "binomial":
@@ -454,8 +578,15 @@ def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame
     card = card.reindex(columns=list(dict.fromkeys([*card.columns, *SCORECARD_COLUMNS])))
     card["p_adjusted"] = card["p"]
     card["expected"] = ""
+    # an exact difference (a per-rat test where every rat of each side has the same value:
+    # no t interval or p exists) is certain: decided by the sign of the estimate alone
+    exact = ((card["reproduced"] != "not tested") & ~np.isfinite(card["p"].astype(float))
+             & card["test"].isin(["welch", "paired_t"])
+             & np.isfinite(card["estimate"].astype(float))
+             & card["note"].fillna("").astype(str).str.contains(EXACT_NOTE, regex=False))
     # a test that ran but estimated nothing (e.g. quasi-complete separation) has no verdict
-    no_p = (card["reproduced"] != "not tested") & ~np.isfinite(card["p"].astype(float))
+    no_p = ((card["reproduced"] != "not tested") & ~np.isfinite(card["p"].astype(float))
+            & ~exact)
     card.loc[no_p, "reproduced"] = "not tested"
     card.loc[no_p, "note"] = [f"{n}; no p value: the model estimated nothing".lstrip("; ")
                               for n in card.loc[no_p, "note"].fillna("").astype(str)]
@@ -472,14 +603,26 @@ def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame
             card.at[i, "expected"] = f"within ±{r['margin']:.3g}"
         else:
             sign = 1 if f.expected == "greater" else -1
-            ok = bool(np.sign(r["estimate"]) == sign and p < f.alpha)
+            ok = bool(np.sign(r["estimate"]) == sign and (p < f.alpha or exact[i]))
             card.at[i, "expected"] = "> 0" if sign > 0 else "< 0"
         card.at[i, "reproduced"] = "yes" if ok else "no"
     for i, r in card[~tested].iterrows():
         f = findings[r["id"]]
         card.at[i, "expected"] = ("equivalent" if f.expected == "equivalent"
                                   else "> 0" if f.expected == "greater" else "< 0")
+    verdict = dict(zip(card["id"], card["reproduced"], strict=True))
+    for i, r in card.iterrows():
+        f = findings[r["id"]]
+        card.at[i, "reading"] = reading(f.role, f.component, _control(f), r["reproduced"],
+                                        verdict.get(f.of, "not tested"))
     return card
+
+
+def _control(f: Finding) -> str:
+    """The control's side of a contrast, for the words of :func:`reading`."""
+    if f.kind == "between" or f.test == "fisher":
+        return f.groups[1]
+    return _contrast_text(f)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -552,7 +695,8 @@ def score_findings(datasets: xr.Dataset | str | Path | Iterable[xr.Dataset | str
         rows = [dict(id=f.id, citation=f.citation, claim=f.claim, dataset="",
                      protocol_file=f.protocol_file, contrast=_contrast_text(f),
                      measure=f.measure, expected=f.expected, test=f.test, rule=f.rule,
-                     reproduced="not tested",
+                     reproduced="not tested", role=f.role, of=f.of, component=f.component,
+                     reading=reading(f.role, f.component, _control(f), "not tested", ""),
                      note=f"needs a dataset of protocol '{f.protocol}' "
                           f"(`hcvstr run {f.protocol_file or f.protocol}`)")
                 for f in findings if f.id not in seen]

@@ -32,7 +32,7 @@ from matplotlib.figure import Figure
 from . import figures, stats
 from .anomalies import Anomaly, find_anomalies
 from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of, world_of
-from .findings import scorecard
+from .findings import counted, scorecard
 from .measures import phase_spans, trial_table
 
 __all__ = ["ReportResult", "write_report"]
@@ -408,18 +408,35 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
     lines = ["## Published findings", ""]
     if card is None or card.empty:
         return lines + ["No finding in `analysis/findings.toml` names this protocol.", ""]
-    n_yes = int((card["reproduced"] == "yes").sum())
-    n_tested = int((card["reproduced"] != "not tested").sum())
+    claims = counted(card)
+    n_yes = int((claims["reproduced"] == "yes").sum())
+    n_tested = int((claims["reproduced"] != "not tested").sum())
+    n_controls = len(card) - len(claims)
+    controls = (f" Beside them, {n_controls} control{'s' if n_controls != 1 else ''} (↳: an "
+                "ablation or the claim on the model as printed), tested by the same rule and "
+                "not counted." if n_controls else "")
     lines += [f"{n_yes} of {n_tested} tested findings reproduced "
-              f"({len(card) - n_tested} not tested). Rule, fixed in advance: the estimate has "
+              f"({len(claims) - n_tested} not tested). Rule, fixed in advance: the estimate has "
               "the expected sign and p (Holm within a family) < 0.05; for \"no difference\" "
-              "findings the TOST equivalence p < 0.05. Full table: [scorecard.csv](scorecard.csv).",
+              "findings the TOST equivalence p < 0.05." + controls + " Full table: "
+              "[scorecard.csv](scorecard.csv).",
               "", "| finding | contrast | expected | observed [CI] | p | reproduced |",
               "|---|---|---|---|---|---|"]
-    for row in card.itertuples():
+    role = (card["role"].fillna("").astype(str) if "role" in card
+            else pd.Series("", index=card.index))
+    of = card["of"] if "of" in card else card["id"]
+    order = [i for c in claims.index
+             for i in [c, *card.index[(role != "claim") & (role != "") & (of == card.at[c, "id"])]]]
+    order += [i for i in card.index if i not in order]        # a control whose claim is absent
+    for i in order:
+        row = card.loc[i]
         obs = _observed(row) if row.reproduced != "not tested" else row.note
         p = _p(float(row.p_adjusted))[2:] if row.reproduced != "not tested" else "–"
-        cells = (row.id, row.contrast, row.expected, obs, p, f"**{row.reproduced}**")
+        if role[i] in ("", "claim"):
+            name, verdict = row.id, f"**{row.reproduced}**"
+        else:
+            name, verdict = f"↳ {row.id}", f"{row.reproduced}: *{row.reading}*"
+        cells = (name, row.contrast, row.expected, obs, p, verdict)
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return lines + [""]
 

@@ -37,8 +37,8 @@ from hcvstr.worlds import DX, DY
 
 from .data import tomllib
 
-__all__ = ["TEMPLATES", "DEFAULT_EFFECTS", "TEMPLATE_EFFECTS", "build_dataset", "make_dataset",
-           "shortest_cells"]
+__all__ = ["TEMPLATES", "DEFAULT_EFFECTS", "TEMPLATE_EFFECTS", "CONTROLS", "build_dataset",
+           "make_dataset", "shortest_cells"]
 
 _TMAZE = """
 #########
@@ -151,6 +151,17 @@ DEFAULT_EFFECTS: dict[str, dict[str, float]] = {
                  "depth_final": 0.0},
     "sarsa": {"path_final": 20.0, "tau": 20.0, "depth_start": 0.0, "depth_final": 0.0},
     "dyna-q": {"path_final": 17.0, "tau": 12.0, "depth_start": 0.0, "depth_final": 0.0},
+    # the controls (make_dataset(..., controls=True)): the gated rats without a sweep end where
+    # the model does (the effect carried by the gate); the printed model is the model
+    "gated-no-sweep": {"depth_start": 0.0, "depth_final": 0.0},
+    "gated-dyna-q": {"depth_start": 0.0, "depth_final": 0.0},
+}
+
+#: The control groups of each shipped protocol that has them, after the paper's groups.
+CONTROLS: dict[str, tuple[str, ...]] = {
+    "tmaze_sweep_vs_nosweep": ("gated-no-sweep", "vte-dyna-q-printed"),
+    "huang2024_static": ("gated-dyna-q", "gated-no-sweep", "vte-dyna-q-printed"),
+    "huang2024_dynamic": ("gated-dyna-q", "gated-no-sweep", "vte-dyna-q-printed"),
 }
 
 #: Per-template changes to :data:`DEFAULT_EFFECTS`: in the cue-guided task the groups are alike.
@@ -433,7 +444,7 @@ def _effects(group: str, effects: Mapping[str, Mapping[str, float]] | None,
 def make_dataset(protocol: str = "bett2012_spatial_reversal", *, n_subjects: int = 6,
                  seed: int = 0, effects: Mapping[str, Mapping[str, float]] | None = None,
                  record: Sequence[int] | None = None, n_episodes: int | None = None,
-                 ) -> xr.Dataset:
+                 controls: bool = False) -> xr.Dataset:
     """Simulate a small cohort on the shape of a shipped protocol, with planted effects.
 
     Parameters
@@ -451,6 +462,9 @@ def make_dataset(protocol: str = "bett2012_spatial_reversal", *, n_subjects: int
         Episodes to record (default: the template's ``[record]``; ``()`` records none).
     n_episodes : int, optional
         Scale every phase so the run has about this many episodes.
+    controls : bool, default=False
+        Add the shipped protocol's control groups (:data:`CONTROLS`: ablations and the model
+        as printed) after the template's, as the shipped protocol has them.
 
     Returns
     -------
@@ -460,6 +474,9 @@ def make_dataset(protocol: str = "bett2012_spatial_reversal", *, n_subjects: int
         raise ValueError(f"protocol: expected one of {', '.join(TEMPLATES)}, got {protocol!r} "
                          "(e.g. make_dataset('tmaze_reversal'))")
     text, trial_ends = TEMPLATES[protocol]
+    if controls:
+        extra = _groups(*[(g, g, "") for g in CONTROLS.get(protocol, ())])
+        text = text.replace("\n[cohort]\n", f"\n{extra}\n[cohort]\n", 1)
     proto = tomllib.loads(text)
     if n_episodes is not None:
         total = sum(p["episodes"] for p in proto["phases"])

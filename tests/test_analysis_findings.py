@@ -8,7 +8,13 @@ from _analysis_data import make_dataset
 from _shared import DOCS, PROTOCOLS
 from hcvstr.analysis import stats
 from hcvstr.analysis.data import normalise_name
-from hcvstr.analysis.findings import FINDINGS_FILE, load_findings, score_findings, scorecard
+from hcvstr.analysis.findings import (
+    FINDINGS_FILE,
+    counted,
+    load_findings,
+    score_findings,
+    scorecard,
+)
 
 from hcvstr import ConfigError
 
@@ -115,7 +121,8 @@ def test_obstacle_mazes_say_no_when_the_model_is_worse_and_use_holm():
     verdicts, card = _verdicts(make_dataset("huang2024_dynamic", n_subjects=6, seed=6,
                                             record=()))
     assert verdicts["huang2024-dynamic-final-path-vs-sarsa"] == "yes"
-    fam = card[card["id"].str.startswith("huang2024-dynamic-final")]
+    fam = card[card["id"].isin(["huang2024-dynamic-final-path-vs-sarsa",
+                                "huang2024-dynamic-final-path-vs-dyna-q"])]
     assert np.allclose(fam["p_adjusted"], stats.holm(fam[["p"]])["p_holm"])
     assert (fam["p_adjusted"] >= fam["p"]).all()
 
@@ -123,9 +130,12 @@ def test_obstacle_mazes_say_no_when_the_model_is_worse_and_use_holm():
 def test_sweep_vs_no_sweep_contradicted():
     contra = {"vte-dyna-q": {"path_final": 20.0, "path_noise": 6.0},
               "no-sweep": {"path_final": 8.0, "path_noise": 1.0}}
-    verdicts, _ = _verdicts(make_dataset("tmaze_sweep_vs_nosweep", n_subjects=6, seed=7,
-                                         record=(), effects=contra))
-    assert set(verdicts.values()) == {"no"}
+    verdicts, card = _verdicts(make_dataset("tmaze_sweep_vs_nosweep", n_subjects=6, seed=7,
+                                            record=(), effects=contra))
+    claims = counted(card)
+    assert set(claims["reproduced"]) == {"no"} and len(claims) == 2
+    # without the control groups in the data their rows are not tested, never yes
+    assert set(card.loc[card["role"] != "claim", "reproduced"]) == {"not tested"}
 
 
 # ---- matching datasets, the findings file -----------------------------------------------------
