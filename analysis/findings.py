@@ -196,8 +196,9 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         raise _fail(source, fid, "variant_of", "either ablates or variant_of, not both",
                     raw["variant_of"], 'ablates = "<id of the claim>"')
     if ("ablates" in raw or "variant_of" in raw) and "component" not in raw:
-        raise _fail(source, fid, "component", "what the control keeps or varies, with "
-                    "ablates or variant_of", None, 'component = "ventral-striatal gate"')
+        raise ConfigError(f"{source}: finding '{fid}': component: expected what the control "
+                          "keeps or varies, with ablates or variant_of, got no component key "
+                          '(e.g. component = "ventral-striatal gate")')
     if "component" in raw and not ("ablates" in raw or "variant_of" in raw):
         raise _fail(source, fid, "component", "no component without ablates or variant_of",
                     raw["component"], 'ablates = "<id of the claim>", component = '

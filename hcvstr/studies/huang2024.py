@@ -24,7 +24,8 @@ from hcvstr.worlds import shortest_path_length
 from . import Paper
 from .scoring import side
 
-__all__ = ["PAPER", "FINAL_EPISODES", "path_length_table", "extra_checks", "Tables"]
+__all__ = ["PAPER", "FINAL_EPISODES", "PRINTED", "GATED", "CONTROLS", "path_length_table",
+           "extra_checks", "Tables"]
 
 #: "Final" path length in Tables 3 and 4: each rat's mean over its last this many episodes
 #: (the last 10 % when a run is shorter than 10 × this).
@@ -51,7 +52,7 @@ def path_length_table(ds, trials: pd.DataFrame, *, protocol: str) -> pd.DataFram
     path; a rat that never meets it counts its run length) and the shortest possible path
     (Euclidean, √2 per diagonal, the unit of ``path_length``, and in moves), ignoring moving
     obstacles. Welch tests of each agent against ``vte-dyna-q`` (the paper's model), Holm
-    across agents.
+    across the paper's agents, and across the :data:`CONTROLS` among themselves.
 
     Parameters
     ----------
@@ -87,11 +88,15 @@ def path_length_table(ds, trials: pd.DataFrame, *, protocol: str) -> pd.DataFram
     ref = "vte-dyna-q" if "vte-dyna-q" in groups else groups[-1]
     tests = {}
     others = [g for g in groups if g != ref]
-    if others:
-        rows = [stats.welch(final.loc[final["group"] == g, "final"],
-                            final.loc[final["group"] == ref, "final"], term=g) for g in others]
-        table = stats.holm(pd.concat(rows, ignore_index=True))
-        tests = {r.term: r for r in table.itertuples()}
+    # the paper's agents Holm-adjusted together, the controls among themselves: adding a
+    # control leaves the paper's comparisons as they were
+    for family in ([g for g in others if g not in CONTROLS], [g for g in others if g in CONTROLS]):
+        if family:
+            rows = [stats.welch(final.loc[final["group"] == g, "final"],
+                                final.loc[final["group"] == ref, "final"], term=g)
+                    for g in family]
+            table = stats.holm(pd.concat(rows, ignore_index=True))
+            tests |= {r.term: r for r in table.itertuples()}
     out = []
     for g in groups:
         v = final.loc[final["group"] == g]
@@ -128,7 +133,19 @@ _CHECK_COLUMNS = ("id", "experiment", "claim", "contrast", "per_rat_value", "tes
                   "first_label", "first_mean", "first_sd", "first_n", "second_label",
                   "second_mean", "second_sd", "second_n", "estimate", "ci_low", "ci_high",
                   "ci_level", "statistic", "df", "p", "p_adjusted", "family", "reproduced",
-                  "note")
+                  "note", "role", "of", "component", "reading")
+
+#: The paper's model as printed (the group of that preset in the shipped protocols).
+PRINTED = "vte-dyna-q-printed"
+#: The controls of a claim against ``dyna-q``: each group keeps the ventral-striatal gate.
+#: ``gated-dyna-q`` differs from the model by the sweep and by the model's own learning (its TD
+#: rule, replay after each episode), which it cannot separate; ``gated-no-sweep`` differs from
+#: the model by the forward sweep alone.
+GATED = ("gated-dyna-q", "gated-no-sweep")
+#: The groups of the shipped protocols that are controls, not agents the paper compared.
+CONTROLS = (*GATED, PRINTED)
+_GATE = "ventral-striatal gate"
+_AS_PRINTED = "the paper's model as printed"
 
 
 def _per_rat(trials: pd.DataFrame, group: str, fn: Callable[[pd.DataFrame], float]) -> pd.Series:
@@ -164,10 +181,11 @@ def _certainty_noise(d: pd.DataFrame) -> float:
 
 def _check(cid: str, experiment: str, claim: str, contrast: str, what: str, expected: str,
            x: pd.Series, y: pd.Series, labels: tuple[str, str], family: str = "",
-           note: str = "", test: str = "welch") -> dict[str, Any]:
+           note: str = "", test: str = "welch", role: str = "claim", of: str = "",
+           component: str = "") -> dict[str, Any]:
     row = dict(id=cid, experiment=experiment, claim=claim, contrast=contrast, per_rat_value=what,
                test=test, expected="> 0" if expected == "greater" else "< 0", family=family,
-               note=note)
+               note=note, role=role, of=of or cid, component=component, reading="")
     if test == "paired_t":                      # the same rats on both sides
         both = x.index.intersection(y.index)
         x, y = x.loc[both], y.loc[both]
@@ -177,6 +195,7 @@ def _check(cid: str, experiment: str, claim: str, contrast: str, what: str, expe
         r = fn(x, y, term=contrast).iloc[0]
         row |= {k: r[k] for k in ("estimate", "ci_low", "ci_high", "ci_level", "statistic",
                                   "df", "p")}
+        row["note"] = "; ".join(n for n in (note, str(r["note"])) if n)
         row["reproduced"] = ""
     except MissingData as err:
         row |= dict(reproduced="not tested", note=str(err))
@@ -184,6 +203,8 @@ def _check(cid: str, experiment: str, claim: str, contrast: str, what: str, expe
 
 
 def _decide(rows: list[dict[str, Any]]) -> pd.DataFrame:
+    from hcvstr.analysis.findings import EXACT_NOTE, reading
+
     card = pd.DataFrame(rows, columns=list(_CHECK_COLUMNS))
     card["p_adjusted"] = card["p"]
     tested = card["reproduced"] != "not tested"
@@ -191,9 +212,60 @@ def _decide(rows: list[dict[str, Any]]) -> pd.DataFrame:
         card.loc[idx, "p_adjusted"] = stats.holm(card.loc[idx, ["p"]])["p_holm"].to_numpy()
     for i in card[tested].index:
         sign = 1 if card.at[i, "expected"] == "> 0" else -1
-        ok = np.sign(card.at[i, "estimate"]) == sign and card.at[i, "p_adjusted"] < 0.05
+        # an exact difference (every rat of each side the same value) has no p: its sign decides
+        exact = (not np.isfinite(float(card.at[i, "p"]))
+                 and EXACT_NOTE in str(card.at[i, "note"]))
+        ok = np.sign(card.at[i, "estimate"]) == sign and (card.at[i, "p_adjusted"] < 0.05
+                                                          or exact)
         card.at[i, "reproduced"] = "yes" if ok else "no"
+    verdict = dict(zip(card["id"], card["reproduced"], strict=True))
+    for i in card.index:
+        card.at[i, "reading"] = reading(card.at[i, "role"], card.at[i, "component"],
+                                        str(card.at[i, "second_label"]),
+                                        card.at[i, "reproduced"],
+                                        verdict.get(card.at[i, "of"], "not tested"))
     return card
+
+
+def _contrasts(claim: str, stem: str = "huang2024_static"
+               ) -> list[tuple[str, str, str, str, str]]:
+    """``(agent, other, role, of, component)`` of a claim against SARSA and Dyna-Q, its controls.
+
+    The claims (the model against ``sarsa`` and ``dyna-q``); their ablations (the model against
+    each :data:`GATED` group, beside the claim against ``dyna-q``); the claims on the model as
+    printed (:data:`PRINTED` against the same baselines).
+    """
+    prefix = f"{stem.replace('_', '-')}-{claim}"
+    model = "vte-dyna-q"
+    out = [(model, other, "claim", "", "") for other in ("sarsa", "dyna-q")]
+    out += [(model, g, "ablation", f"{prefix}-vs-dyna-q", _GATE) for g in GATED]
+    out += [(PRINTED, other, "variant", f"{prefix}-vs-{other}", _AS_PRINTED)
+            for other in ("sarsa", "dyna-q")]
+    return out
+
+
+def _ids(prefix: str, agent: str, other: str, role: str) -> tuple[str, str]:
+    """A check's id and Holm family: the claims' family, or the printed claims' own."""
+    if role == "variant":
+        return f"{prefix}-as-printed-vs-{other}", f"{prefix}-as-printed"
+    return f"{prefix}-vs-{other}", (prefix if role == "claim" else "")
+
+
+def _words(claim: str, agent: str, other: str, role: str) -> str:
+    """A check's claim, and what a control isolates."""
+    if role == "variant":
+        return (f"{claim} The same claim for {_AS_PRINTED} ({PRINTED}: every parameter at its "
+                f"literal reading), against the same {other} group.")
+    if role == "ablation" and other == "gated-dyna-q":
+        return (f"{claim} Ablation: against textbook Dyna-Q given the {_GATE} on its own "
+                "Q(s_t, ·) (gated-dyna-q). It differs from the model by the sweep and by the "
+                "model's own learning (TD rule, replay after each episode), which this "
+                "contrast cannot separate; the gated-no-sweep row isolates the sweep.")
+    if role == "ablation":
+        return (f"{claim} Ablation: against the model without its sweep, given the {_GATE} "
+                "on its own Q(s_t, ·) (gated-no-sweep): it differs from the model by the "
+                "forward sweep alone.")
+    return claim
 
 
 def extra_checks(trials: Mapping[str, pd.DataFrame],
@@ -209,6 +281,10 @@ def extra_checks(trials: Mapping[str, pd.DataFrame],
       lower bound);
     * static and dynamic maze, "fluctuates less" / "steadier" (Fig. 15, Table 4): each rat's
       SD of path length over the last 10 % of episodes, vte-dyna-q vs SARSA and vs Dyna-Q;
+    * beside each claim against Dyna-Q above, its ablations (the model against each of
+      :data:`GATED`: a rat with the ventral-striatal gate but not the sweep; shown beside the
+      claim, not counted) and the claims on the model as printed (:data:`PRINTED` against SARSA
+      and Dyna-Q, Holm within their own family; not counted);
     * dynamic vs static maze, "sweeps are longer" (Fig. 21): vte-dyna-q's mean sweep depth
       over all episodes;
     * dynamic vs static maze, "certainty is noisier" (Fig. 22): vte-dyna-q's SD of the
@@ -257,31 +333,34 @@ def extra_checks(trials: Mapping[str, pd.DataFrame],
     if st is not None and "huang2024_static" in criterion:
         c = criterion["huang2024_static"]
         c = c[c["block"] == 0].set_index("subject")
-        for other in ("sarsa", "dyna-q"):
-            x = c.loc[c["algorithm"] == model, "episodes_to_criterion"]
+        for agent, other, role, of, component in _contrasts("converges-faster"):
+            x = c.loc[c["algorithm"] == agent, "episodes_to_criterion"]
             y = c.loc[c["algorithm"] == other, "episodes_to_criterion"]
-            n_cens = int(c.loc[c["algorithm"].isin([model, other]), "censored"].sum())
+            n_cens = int(c.loc[c["algorithm"].isin([agent, other]), "censored"].sum())
+            cid, family = _ids("huang2024-static-converges-faster", agent, other, role)
             rows.append(_check(
-                f"huang2024-static-converges-faster-vs-{other}", "table3",
-                f"In the static maze the model converges faster than {other} (Fig. 15).",
-                f"{model} − {other}", "episodes before the first 10-episode window with mean "
-                "path ≤ 1.2 × shortest", "less", x, y, (model, other),
-                family="huang2024-static-converges-faster",
-                note=f"{n_cens} of {int(c['algorithm'].isin([model, other]).sum())} rats "
-                     "censored at the run length" if n_cens else ""))
+                cid, "table3", _words(
+                    f"In the static maze the model converges faster than {other} (Fig. 15).",
+                    agent, other, role),
+                f"{agent} − {other}", "episodes before the first 10-episode window with mean "
+                "path ≤ 1.2 × shortest", "less", x, y, (agent, other), family=family,
+                note=f"{n_cens} of {int(c['algorithm'].isin([agent, other]).sum())} rats "
+                     "censored at the run length" if n_cens else "",
+                role=role, of=of, component=component))
     for stem, exp, word in (("huang2024_static", "table3", "fluctuates less than"),
                             ("huang2024_dynamic", "table4", "is steadier than")):
         t = trials.get(stem)
         if t is None:
             continue
         maze = "static maze" if stem.endswith("static") else "maze with moving obstacles"
-        for other in ("sarsa", "dyna-q"):
+        for agent, other, role, of, component in _contrasts("steadier", stem):
+            cid, family = _ids(f"{stem.replace('_', '-')}-steadier", agent, other, role)
             rows.append(_check(
-                f"{stem.replace('_', '-')}-steadier-vs-{other}", exp,
-                f"In the {maze} the model's path {word} {other}'s at the end of training.",
-                f"{model} − {other}; last 10 % of episodes", "per-rat SD of path_length",
-                "less", _per_rat(t, model, _fluctuation), _per_rat(t, other, _fluctuation),
-                (model, other), family=f"{stem.replace('_', '-')}-steadier"))
+                cid, exp, _words(f"In the {maze} the model's path {word} {other}'s at the end "
+                                 "of training.", agent, other, role),
+                f"{agent} − {other}; last 10 % of episodes", "per-rat SD of path_length",
+                "less", _per_rat(t, agent, _fluctuation), _per_rat(t, other, _fluctuation),
+                (agent, other), family=family, role=role, of=of, component=component))
     if st is not None and dy is not None:
         rows.append(_check(
             "huang2024-dynamic-sweeps-longer", "table4",

@@ -46,6 +46,7 @@ __all__ = [
     "Reproduction",
     "load_reproduction",
     "experiment_verdict",
+    "control_summary",
     "render_experiment",
     "render_path_table",
     "render_timing",
@@ -183,10 +184,15 @@ PAPER_SAYS: dict[str, str] = {
 #: What the paper reports in Tables 3 and 4, per agent (group name).
 PAPER_PATHS: dict[str, dict[str, str]] = {
     "huang2024_static": {"sarsa": "> 88", "dyna-q": "> 88", "vte-no-certainty": "lost",
-                         "vte-dyna-q": "78.26"},
+                         "vte-dyna-q": "78.26", "vte-dyna-q-printed": "78.26 (its model)",
+                         "gated-dyna-q": "– (ablation)", "gated-no-sweep": "– (ablation)"},
     "huang2024_dynamic": {"sarsa": "lost", "dyna-q": "lost", "vte-no-certainty": "lost",
-                          "vte-dyna-q": "lost (the shortest)"},
+                          "vte-dyna-q": "lost (the shortest)",
+                          "vte-dyna-q-printed": "lost (its model)",
+                          "gated-dyna-q": "– (ablation)", "gated-no-sweep": "– (ablation)"},
 }
+
+_CONTROL_WORD = {"ablation": "ablation", "variant": "as printed"}
 
 _TESTS = {"welch": "Welch", "paired_t": "paired t", "mixedlm": "mixed model",
           "gee_logit": "logistic GEE", "tost_ind": "TOST (Welch)",
@@ -364,23 +370,47 @@ def _estimate(row: Mapping[str, Any]) -> str:
     return text
 
 
+def _role(row: Mapping[str, Any]) -> str:
+    """A row's role: ``claim`` (also a row of a table written before controls existed)."""
+    role = row.get("role")
+    return str(role) if isinstance(role, str) and role else "claim"
+
+
+def _with_controls(claims: Sequence[dict[str, Any]], controls: Sequence[dict[str, Any]]
+                   ) -> list[dict[str, Any]]:
+    """Each claim followed by its controls (the rows whose ``of`` is its id)."""
+    out = []
+    for c in claims:
+        out.append(c)
+        out += [r for r in controls if r.get("of") == c["id"]]
+    return out
+
+
 def _rows_of(rep: Reproduction, exp: Experiment) -> list[dict[str, Any]]:
+    """The experiment's rows: each claim, then its ablations and variants (not counted)."""
     rows = []
     if len(rep.scorecard):
         card = rep.scorecard.set_index("id", drop=False)
-        rows += [dict(card.loc[fid]) | {"source": "finding"} for fid in exp.findings
-                 if fid in card.index]
+        claims = [dict(card.loc[fid]) | {"source": "finding"} for fid in exp.findings
+                  if fid in card.index]
+        controls = [r | {"source": "finding"} for r in rep.scorecard.to_dict("records")
+                    if _role(r) != "claim" and r.get("of") in exp.findings]
+        rows += _with_controls(claims, controls)
     if len(rep.checks):
-        for r in rep.checks[rep.checks["experiment"] == exp.key].to_dict("records"):
-            rows.append(r | {"source": "extra"})
+        mine = [r | {"source": "extra"}
+                for r in rep.checks[rep.checks["experiment"] == exp.key].to_dict("records")]
+        rows += _with_controls([r for r in mine if _role(r) == "claim"],
+                               [r for r in mine if _role(r) != "claim"])
     return rows
 
 
 def experiment_verdict(rows: Sequence[Mapping[str, Any]]) -> str:
-    """``reproduced`` (every tested row yes), ``not reproduced`` (none), else ``partly (k of n)``.
+    """``reproduced`` (every tested claim yes), ``not reproduced`` (none), else ``partly (k of n)``.
 
-    ``not run`` without rows, ``not tested`` when no row could be tested.
+    ``not run`` without rows, ``not tested`` when no claim could be tested. Ablations and
+    variants (``role``) are not counted.
     """
+    rows = [r for r in rows if _role(r) == "claim"]
     if not rows:
         return "not run"
     tested = [r for r in rows if r.get("reproduced") in ("yes", "no")]
@@ -427,13 +457,26 @@ def render_experiment(rep: Reproduction, exp: Experiment, link_base: Path | None
     body = []
     for r in rows:
         mark = "" if r["source"] == "finding" else " †"
-        says = PAPER_SAYS.get(r["id"], str(r.get("claim", "")))
+        role = _role(r)
         what = f"`{r['id']}`{mark}<br>{r.get('per_rat_value', '')}; {r.get('contrast', '')}"
+        if role == "claim":
+            says = PAPER_SAYS.get(r["id"], str(r.get("claim", "")))
+            verdict = f"**{r.get('reproduced', '')}**"
+        else:
+            what = f"↳ {_CONTROL_WORD[role]}: {what}"
+            says = f"{_CONTROL_WORD[role]} of `{r.get('of', '')}`: {r.get('component', '')}"
+            verdict = f"{r.get('reproduced', '')}: *{r.get('reading', '')}*"
         body.append((what, says, f"{_side(r, 'first')}<br>{_side(r, 'second')}",
-                     _estimate(r), _test(r), f"**{r.get('reproduced', '')}**"))
+                     _estimate(r), _test(r), verdict))
     lines.append(_table(("finding", "paper", "hcvstr: mean ± SD over rats",
                          "estimate (first − second) [CI]", "test", "verdict"), body))
     lines.append("")
+    if any(_role(r) != "claim" for r in rows):
+        lines += ["↳ a control of the claim above it, tested by the same rule and **not "
+                  "counted** in the verdict: an *ablation* tests the model against a group "
+                  "that keeps one candidate cause (its component; \"carried by\" it when the "
+                  "claim holds but not against that group), *as printed* the same claim for "
+                  "the paper's model with every literal reading (`vte-dyna-q-printed`).", ""]
     if any(r["source"] == "extra" for r in rows):
         lines += ["† a claim of the paper not in `analysis/findings.toml`; tested by "
                   "`hcvstr.studies.huang2024.extra_checks` with the scorecard's rule on per-rat "
@@ -546,13 +589,45 @@ def render_overview(reps: Mapping[str, Reproduction], link_base: Path | None = N
     for exp in EXPERIMENTS:
         rep = reps.get(exp.paper)
         rows = _rows_of(rep, exp) if rep else []
-        tested = [r for r in rows if r.get("reproduced") in ("yes", "no")]
+        tested = [r for r in rows if r.get("reproduced") in ("yes", "no") and _role(r) == "claim"]
         k = sum(r["reproduced"] == "yes" for r in tested)
         anchor = "#" + re.sub(r"[^a-z0-9 \-]", "", exp.title.lower()).replace(" ", "-")
         body.append((f"[{exp.title}]({anchor})", f"`{exp.protocol}`",
                      f"{k} of {len(tested)}" if tested else "–",
-                     f"**{experiment_verdict(rows)}**"))
-    return _table(("experiment", "protocol", "checks reproduced", "verdict"), body) + "\n"
+                     f"**{experiment_verdict(rows)}**", control_summary(rows)))
+    return _table(("experiment", "protocol", "checks reproduced", "verdict",
+                   "controls (not counted)"), body) + "\n"
+
+
+def control_summary(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The controls of an experiment in a few words (``–`` without any).
+
+    Per component of its ablations, how many of the tested ones say the claim is carried by
+    it; for the model as printed, how many of its claims hold.
+
+    Examples
+    --------
+    >>> control_summary([{"role": "ablation", "component": "ventral-striatal gate",
+    ...                   "reproduced": "no", "reading": "carried by the ventral-striatal gate: …"},
+    ...                  {"role": "variant", "reproduced": "yes"}])
+    'ablations: 1 of 1 carried by the ventral-striatal gate; as printed: 1 of 1 hold'
+    """
+    parts = []
+    ablations = [r for r in rows if _role(r) == "ablation"
+                 and r.get("reproduced") in ("yes", "no")]
+    for comp in dict.fromkeys(str(r.get("component", "")) for r in ablations):
+        mine = [r for r in ablations if str(r.get("component", "")) == comp]
+        k = sum(str(r.get("reading", "")).startswith("carried by") for r in mine)
+        parts.append(f"{k} of {len(mine)} carried by the {comp}")
+    text = "ablations: " + ", ".join(parts) if parts else ""
+    printed = [r for r in rows if _role(r) == "variant" and r.get("reproduced") in ("yes", "no")]
+    if printed:
+        k = sum(r["reproduced"] == "yes" for r in printed)
+        text += ("; " if text else "") + f"as printed: {k} of {len(printed)} hold"
+    untested = sum(_role(r) != "claim" and r.get("reproduced") not in ("yes", "no") for r in rows)
+    if untested and not text:
+        return f"{untested} not tested"
+    return text or "–"
 
 
 def render_sections(reproduction_dir: str | Path, link_base: str | Path | None = None

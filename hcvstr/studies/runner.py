@@ -59,7 +59,7 @@ import pandas as pd
 # hcvstr
 from hcvstr import ConfigError, __version__
 from hcvstr.analysis.data import MissingData, open_result
-from hcvstr.analysis.findings import load_findings
+from hcvstr.analysis.findings import counted, load_findings
 from hcvstr.analysis.measures import trial_table
 from hcvstr.analysis.report import write_report
 from hcvstr.cohort import LocalWorkers, check_output, local_workers, run_cohort
@@ -271,12 +271,19 @@ def _analyse(name: str, stem: str, nc: Path, rdir: Path, jobs: int, t_run: float
             _small_png(src, pdir / "figures" / f"{stem}-{fig}.png")
             shown.append(dict(name=fig, caption=caption, path=f"figures/{stem}-{fig}.png"))
     t_an, cpu_an = time.perf_counter() - t1, _cpu() - c1
-    n_yes = int((card["reproduced"] == "yes").sum()) if len(card) else 0
-    progress(f"{tag}: {n_yes} of {len(card)} findings reproduced; "
+    claims = counted(card) if len(card) else card
+    n_yes = int((claims["reproduced"] == "yes").sum()) if len(card) else 0
+    progress(f"{tag}: {n_yes} of {len(claims)} findings reproduced{_controls(card)}; "
              f"{_fmt_s(t_run + t_an)} (run {_fmt_s(t_run)}, analysis {_fmt_s(t_an)}, "
              f"{cpu_an:.1f} s CPU)")
     return _Analysis(skipped, failed, card, tables, shown, t_an, cpu_an,
                      dict(report.step_cpu_s), time.monotonic())
+
+
+def _controls(card: pd.DataFrame) -> str:
+    """", and k controls beside them" for a scorecard with ablations or variants (else "")."""
+    n = len(card) - len(counted(card)) if len(card) else 0
+    return f" (and {n} control{'s' if n != 1 else ''} beside them, not counted)" if n else ""
 
 
 _FINDINGS: dict | None = None
@@ -530,8 +537,10 @@ def _finish_paper(pr: _PaperRun, out: Path, jobs: int, quick: bool, env: dict,
     meta["cpu_s"] = round(cpu, 2)
     (pdir / "run.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     summary.write_text(render_summary(pdir), encoding="utf-8")
-    n_yes = int((card["reproduced"] == "yes").sum()) if len(card) else 0
+    claims = counted(card) if len(card) else card
+    n_yes = int((claims["reproduced"] == "yes").sum()) if len(card) else 0
     progress(f"[{name}] wrote {summary}, scorecard.csv ({len(card)} findings) in "
-             f"{_fmt_s(time.monotonic() - t2)}; {n_yes} of {len(card)} findings "
-             f"reproduced; wall time {_fmt_s(meta['wall_s'])}, CPU {_fmt_s(meta['cpu_s'])}")
+             f"{_fmt_s(time.monotonic() - t2)}; {n_yes} of {len(claims)} findings "
+             f"reproduced{_controls(card)}; wall time {_fmt_s(meta['wall_s'])}, "
+             f"CPU {_fmt_s(meta['cpu_s'])}")
     return summary
