@@ -170,12 +170,12 @@ def test_a_control_is_scored_by_the_same_rule_beside_its_claim_and_not_counted()
     md = report._findings_md(card.reset_index(drop=True))
     assert md[2].startswith("2 of 2 tested findings reproduced (0 not tested).")
     assert "Beside them, 4 controls" in md[2]
-    rows = [line.split(" | ")[0].lstrip("| ") for line in md[5:-1]]
+    rows = [line.split(" | ")[0].lstrip("| ") for line in md[6:-1]]
     assert rows == [FIG10, "↳ huang2024-fig10-path-shorter-than-gated-no-sweep",
                     "↳ huang2024-fig10-path-shorter-with-sweeps-as-printed", FIG11,
                     "↳ huang2024-fig11-path-steadier-than-gated-no-sweep",
                     "↳ huang2024-fig11-path-steadier-with-sweeps-as-printed"]
-    assert "no: *carried by the ventral-striatal gate" in md[6]
+    assert "no: *carried by the ventral-striatal gate" in md[7]
 
 
 def test_a_sweep_effect_beyond_the_gate_is_reported_as_such():
@@ -288,8 +288,10 @@ def test_the_extra_checks_carry_the_same_controls(reproduction):
     bare = pd.read_csv(bare_dir / "extra_checks.csv", keep_default_na=False,
                        na_values=["", "nan"]).set_index("id")
     claims = checks[checks["role"] == "claim"]
-    # the claims of the run without controls, and nothing else changed in them
-    assert sorted(claims.index) == sorted(bare.index)
+    # without the control groups the controls are not tested; the claims are the same
+    assert set(bare.loc[bare["role"] != "claim", "reproduced"]) == {"not tested"}
+    bare = bare[bare["role"] == "claim"]
+    assert sorted(claims.index) == sorted(bare.index) and len(bare) == 8   # no reversal run
     cols = ["estimate", "p", "p_adjusted", "reproduced", "family"]
     pd.testing.assert_frame_equal(claims.loc[bare.index, cols], bare[cols])
     for prefix in ("huang2024-static-converges-faster", "huang2024-static-steadier",
@@ -298,7 +300,7 @@ def test_the_extra_checks_carry_the_same_controls(reproduction):
             row = checks.loc[f"{prefix}-vs-{g}"]
             assert (row["role"], row["of"], row["component"]) == ("ablation",
                                                                   f"{prefix}-vs-dyna-q", GATE)
-            assert row["second_label"] == g and row["family"] == ""
+            assert row["second_label"] == g and pd.isna(row["family"])     # no family
         for other in ("sarsa", "dyna-q"):
             row = checks.loc[f"{prefix}-as-printed-vs-{other}"]
             assert (row["role"], row["of"], row["first_label"]) == (
@@ -310,10 +312,10 @@ def test_the_extra_checks_carry_the_same_controls(reproduction):
     order = [line.split("`")[1] for line in text.splitlines()
              if line.startswith("| ") and "converges-faster" in line]
     assert order == ["huang2024-static-converges-faster-vs-sarsa",
+                     "huang2024-static-converges-faster-as-printed-vs-sarsa",
                      "huang2024-static-converges-faster-vs-dyna-q",
                      "huang2024-static-converges-faster-vs-gated-dyna-q",
                      "huang2024-static-converges-faster-vs-gated-no-sweep",
-                     "huang2024-static-converges-faster-as-printed-vs-sarsa",
                      "huang2024-static-converges-faster-as-printed-vs-dyna-q"]
     rows = [r for r in (rep.scorecard.to_dict("records")
                         + rep.checks.to_dict("records")) if r["id"].startswith("huang2024-stat")]

@@ -76,12 +76,13 @@ def test_scorecards_have_every_finding_and_a_verdict(quick):
         assert sorted(card["id"]) == sorted(expected)          # one row per finding
         assert {"first_mean", "first_sd", "second_mean", "protocol"} <= set(card.columns)
     paths = pd.read_csv(out / "huang2024" / "path_lengths.csv")
-    assert len(paths) == 8 and set(paths["protocol"]) == {"huang2024_static",
+    assert len(paths) == 14 and set(paths["protocol"]) == {"huang2024_static",
                                                          "huang2024_dynamic"}
     assert (paths["shortest_path"] > 0).all() and (paths["final_mean"] >= paths[
         "shortest_path"] - 1e-9).all()
     checks = pd.read_csv(out / "huang2024" / "extra_checks.csv", keep_default_na=False)
-    assert set(checks["reproduced"]) <= {"yes", "no", "not tested"} and len(checks) == 10
+    assert set(checks["reproduced"]) <= {"yes", "no", "not tested"} and len(checks) == 22
+    assert (checks["role"] == "claim").sum() == 10                 # 12 controls beside them
 
 
 @pytest.mark.slow
@@ -139,7 +140,8 @@ def test_bad_arguments_exit_2_with_one_line(args, tmp_path):
 def test_scorecard_when_no_finding_can_be_tested():
     ds = make_dataset("tmaze_sweep_vs_nosweep", n_subjects=2, n_episodes=10, seed=0, record=())
     card = scorecard(ds)
-    assert len(card) == 2 and set(card["reproduced"]) == {"not tested"}   # need >= 22 episodes
+    assert len(card) == 6 and set(card["reproduced"]) == {"not tested"}   # need >= 22 episodes
+    assert (card["role"] == "claim").sum() == 2               # and 4 controls, not tested
     assert card["p"].isna().all()
 
 
