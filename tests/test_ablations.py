@@ -278,8 +278,8 @@ def test_the_tables_show_each_control_beside_its_claim(reproduction):
     assert "**Scorecard verdict: reproduced.**" in text
     overview = render_overview({"huang2024": rep})
     row = next(line for line in overview.splitlines() if "`tmaze_sweep_vs_nosweep`" in line)
-    assert row.endswith("| 2 of 2 | **reproduced** | ablations: 2 of 2 carried by the "
-                        "ventral-striatal gate; as printed: 2 of 2 hold |")
+    assert row.endswith("| 2 of 2 | **reproduced** | ablations, ventral-striatal gate: 2 "
+                        "carried by it; as printed: 2 of 2 hold |")
 
 
 def test_the_extra_checks_carry_the_same_controls(reproduction):

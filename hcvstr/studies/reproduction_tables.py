@@ -464,7 +464,9 @@ def render_experiment(rep: Reproduction, exp: Experiment, link_base: Path | None
             verdict = f"**{r.get('reproduced', '')}**"
         else:
             what = f"↳ {_CONTROL_WORD[role]}: {what}"
-            says = f"{_CONTROL_WORD[role]} of `{r.get('of', '')}`: {r.get('component', '')}"
+            says = (f"ablation of `{r.get('of', '')}`: the model against a rat with the "
+                    f"{r.get('component', '')}" if role == "ablation"
+                    else f"`{r.get('of', '')}` for {r.get('component', '')}")
             verdict = f"{r.get('reproduced', '')}: *{r.get('reading', '')}*"
         body.append((what, says, f"{_side(r, 'first')}<br>{_side(r, 'second')}",
                      _estimate(r), _test(r), verdict))
@@ -602,32 +604,41 @@ def render_overview(reps: Mapping[str, Reproduction], link_base: Path | None = N
 def control_summary(rows: Sequence[Mapping[str, Any]]) -> str:
     """The controls of an experiment in a few words (``–`` without any).
 
-    Per component of its ablations, how many of the tested ones say the claim is carried by
-    it; for the model as printed, how many of its claims hold.
+    Per component of its tested ablations: how many find their claim carried by it, how
+    many find the claim holding beyond it, how many stand beside a claim that is not
+    reproduced; for the model as printed, how many of its claims hold.
 
     Examples
     --------
-    >>> control_summary([{"role": "ablation", "component": "ventral-striatal gate",
-    ...                   "reproduced": "no", "reading": "carried by the ventral-striatal gate: …"},
-    ...                  {"role": "variant", "reproduced": "yes"}])
-    'ablations: 1 of 1 carried by the ventral-striatal gate; as printed: 1 of 1 hold'
+    >>> rows = [{"role": "ablation", "component": "ventral-striatal gate", "reproduced": "no",
+    ...          "reading": "carried by the ventral-striatal gate: …"},
+    ...         {"role": "ablation", "component": "ventral-striatal gate", "reproduced": "no",
+    ...          "reading": "not reproduced against g either"},
+    ...         {"role": "variant", "reproduced": "yes"}]
+    >>> for part in control_summary(rows).split("; "):
+    ...     print(part)
+    ablations, ventral-striatal gate: 1 carried by it, 1 beside a claim not reproduced
+    as printed: 1 of 1 hold
     """
     parts = []
     ablations = [r for r in rows if _role(r) == "ablation"
                  and r.get("reproduced") in ("yes", "no")]
     for comp in dict.fromkeys(str(r.get("component", "")) for r in ablations):
-        mine = [r for r in ablations if str(r.get("component", "")) == comp]
-        k = sum(str(r.get("reading", "")).startswith("carried by") for r in mine)
-        parts.append(f"{k} of {len(mine)} carried by the {comp}")
-    text = "ablations: " + ", ".join(parts) if parts else ""
+        words = [str(r.get("reading", "")) for r in ablations
+                 if str(r.get("component", "")) == comp]
+        carried = sum(w.startswith("carried by") for w in words)
+        beyond = sum(w.startswith("not carried") for w in words)
+        counts = [(carried, "carried by it"), (beyond, "beyond it"),
+                  (len(words) - carried - beyond, "beside a claim not reproduced")]
+        parts.append(f"ablations, {comp}: " + ", ".join(f"{k} {w}" for k, w in counts if k))
     printed = [r for r in rows if _role(r) == "variant" and r.get("reproduced") in ("yes", "no")]
     if printed:
         k = sum(r["reproduced"] == "yes" for r in printed)
-        text += ("; " if text else "") + f"as printed: {k} of {len(printed)} hold"
+        parts.append(f"as printed: {k} of {len(printed)} hold")
     untested = sum(_role(r) != "claim" and r.get("reproduced") not in ("yes", "no") for r in rows)
-    if untested and not text:
+    if untested and not parts:
         return f"{untested} not tested"
-    return text or "–"
+    return "; ".join(parts) or "–"
 
 
 def render_sections(reproduction_dir: str | Path, link_base: str | Path | None = None
@@ -674,8 +685,10 @@ def render_summary(paper_dir: str | Path) -> str:
     body = []
     for exp in mine:
         rows = _rows_of(rep, exp)
-        body.append((exp.title, f"`{exp.protocol}`", f"**{experiment_verdict(rows)}**"))
-    lines += [_table(("experiment", "protocol", "verdict"), body), "", "## Wall time", "",
+        body.append((exp.title, f"`{exp.protocol}`", f"**{experiment_verdict(rows)}**",
+                     control_summary(rows)))
+    lines += [_table(("experiment", "protocol", "verdict", "controls (not counted)"), body), "",
+              "## Wall time", "",
               render_timing(reps)]
     issues = [(r["protocol"], x) for r in m.get("protocols", []) for x in r.get("failed", [])]
     if issues:
