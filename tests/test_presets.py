@@ -119,6 +119,6 @@ def test_the_printed_preset_runs_on_a_shipped_protocol():
     assert printed and all(g.params == AgentParams.paper_literal() for g in printed)
     ds = run_protocol(protocol)
     rows = ds["algorithm"].values == "vte-dyna-q-printed"
-    assert rows.sum() == 2
+    assert rows.sum() == 4              # the model's group given the preset, and its own group
     assert ds["reached_goal"].values[rows].mean() > 0.5
     assert ds["sweep_depth_mean"].values[rows].max() > 1      # it sweeps
