@@ -17,9 +17,11 @@ A finding may instead be a **control of another** (its ``role``): ``ablates = "<
 claim ``<id>`` against a group that keeps one candidate cause, its ``component`` (e.g. the
 model against a rat with the ventral-striatal gate but no sweep); ``variant_of = "<id>"``
 tests the same claim on a variant of the model (``component``: e.g. the paper's model as
-printed). A control is tested by the same rule, shown beside its claim with its verdict in
-words (:func:`reading`: "carried by the ventral-striatal gate" when the claim holds but not
-against the control), and never counted in a paper's "k of n reproduced" (:func:`counted`).
+printed). An ablation may say what its contrast isolates, ``isolates`` (what the model has and
+the control lacks, e.g. "forward sweep"). A control is tested by the same rule, shown beside
+its claim with its verdict in words (:func:`reading`: "carried by the ventral-striatal gate"
+when the claim holds but not against the control), and never counted in a paper's "k of n
+reproduced" (:func:`counted`).
 
 Examples
 --------
@@ -74,10 +76,11 @@ _BINARY = ("binomial", "fisher")
 _EXPECTED = ("greater", "less", "equivalent")
 _KEYS = ("id", "citation", "claim", "protocol", "protocol_file", "by", "groups", "levels",
          "where", "measure", "summary", "test", "expected", "margin", "margin_units", "alpha",
-         "family", "needs", "success", "chance", "ablates", "variant_of", "component")
+         "family", "needs", "success", "chance", "ablates", "variant_of", "component",
+         "isolates")
 #: What a scorecard row is: a counted claim, an ablation of one, or the claim on a variant.
 ROLES = ("claim", "ablation", "variant")
-_EXAMPLE = {"component": "ventral-striatal gate"}
+_EXAMPLE = {"component": "ventral-striatal gate", "isolates": "forward sweep"}
 #: The note of a per-rat test without variance (every rat of each side the same): an exact
 #: difference, decided by its sign (``stats.welch``, ``stats.paired``).
 EXACT_NOTE = "no variance: every rat"
@@ -88,7 +91,7 @@ SCORECARD_COLUMNS = ("id", "citation", "claim", "dataset", "protocol_file", "con
                      "expected", "test", "formula", "estimate", "ci_low", "ci_high", "ci_level",
                      "statistic", "df", "p", "p_adjusted", "margin", "effect_size",
                      "effect_size_name", "n_subjects", "n_obs", "rule", "reproduced", "note",
-                     "role", "of", "component", "reading")
+                     "role", "of", "component", "isolates", "reading")
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,7 @@ class Finding:
     ablates: str = ""
     variant_of: str = ""
     component: str = ""
+    isolates: str = ""
 
     @property
     def role(self) -> str:
@@ -188,7 +192,7 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         raise _fail(source, fid, "levels", "two tables with a `where` selection", levels,
                     'levels = [{ label = "pre", where = { trial_type = "pre" } }, '
                     '{ label = "post", where = { trial_type = "post" } }]')
-    for key in ("ablates", "variant_of", "component"):
+    for key in ("ablates", "variant_of", "component", "isolates"):
         if key in raw and (not isinstance(raw[key], str) or not raw[key]):
             raise _fail(source, fid, key, "a non-empty string", raw[key],
                         f'{key} = "{_EXAMPLE.get(key, "<id of the claim>")}"')
@@ -199,6 +203,10 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         raise ConfigError(f"{source}: finding '{fid}': component: expected what the control "
                           "keeps or varies, with ablates or variant_of, got no component key "
                           '(e.g. component = "ventral-striatal gate")')
+    if "isolates" in raw and "ablates" not in raw:
+        raise _fail(source, fid, "isolates", "isolates only with ablates (what the model has "
+                    "and the ablation's group lacks)", raw["isolates"],
+                    'ablates = "<id of the claim>", isolates = "forward sweep"')
     if "component" in raw and not ("ablates" in raw or "variant_of" in raw):
         raise _fail(source, fid, "component", "no component without ablates or variant_of",
                     raw["component"], 'ablates = "<id of the claim>", component = '
@@ -216,7 +224,7 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         family=raw.get("family", ""), needs=raw.get("needs", ""),
         success=str(raw.get("success", "")), chance=float(raw.get("chance", float("nan"))),
         ablates=raw.get("ablates", ""), variant_of=raw.get("variant_of", ""),
-        component=raw.get("component", ""))
+        component=raw.get("component", ""), isolates=raw.get("isolates", ""))
     _check_design(f, source)
     return f
 
@@ -325,7 +333,8 @@ def counted(card: pd.DataFrame) -> pd.DataFrame:
     return card[(role == "claim") | (role == "")]
 
 
-def reading(role: str, component: str, control: str, verdict: str, claim_verdict: str) -> str:
+def reading(role: str, component: str, control: str, verdict: str, claim_verdict: str,
+            isolates: str = "") -> str:
     """A control's verdict in words, given its own and its claim's verdict.
 
     Parameters
@@ -338,11 +347,19 @@ def reading(role: str, component: str, control: str, verdict: str, claim_verdict
         The control's side of the contrast (e.g. its second group), named in the words.
     verdict, claim_verdict : str
         ``"yes"``, ``"no"`` or ``"not tested"`` of the control and of its claim.
+    isolates : str, optional
+        What the model has and the ablation's group lacks (named in the words when given).
 
     Examples
     --------
     >>> reading("ablation", "ventral-striatal gate", "gated-no-sweep", "no", "yes")
     'carried by the ventral-striatal gate: not reproduced against gated-no-sweep, which has it'
+    >>> words = reading("ablation", "ventral-striatal gate", "gated-no-sweep", "no", "yes",
+    ...                 isolates="forward sweep")
+    >>> for part in words.split(": "):
+    ...     print(part)
+    carried by the ventral-striatal gate, not the forward sweep
+    not reproduced against gated-no-sweep, which has it
     >>> reading("variant", "the paper's model as printed", "no-sweep", "yes", "no")
     "holds for the paper's model as printed"
     """
@@ -353,8 +370,12 @@ def reading(role: str, component: str, control: str, verdict: str, claim_verdict
     if role == "variant":
         return f"{'holds' if verdict == 'yes' else 'does not hold'} for {component}"
     if verdict == "yes":
-        return (f"not carried by the {component} alone: reproduced against {control} too"
+        adds = f", the {isolates} adds to it" if isolates else ""
+        return (f"not carried by the {component} alone{adds}: reproduced against {control} too"
                 + ("" if claim_verdict == "yes" else " (the claim itself is not reproduced)"))
+    if claim_verdict == "yes" and isolates:
+        return (f"carried by the {component}, not the {isolates}: not reproduced against "
+                f"{control}, which has it")
     if claim_verdict == "yes":
         return f"carried by the {component}: not reproduced against {control}, which has it"
     return f"not reproduced against {control}" + (" either" if claim_verdict == "no" else "")
@@ -526,7 +547,8 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
                                         f"per-rat first selected trial: {f.measure}"
                                         if f.test in _BINARY else f.measure),
                                test=f.test, rule=f.rule, note="", margin=np.nan,
-                               role=f.role, of=f.of, component=f.component, reading="")
+                               role=f.role, of=f.of, component=f.component,
+                               isolates=f.isolates, reading="")
     try:
         a, b = _parts(f, trials)
         if f.test == "binomial":
@@ -615,7 +637,7 @@ def _decide(card: pd.DataFrame, findings: Mapping[str, Finding]) -> pd.DataFrame
     for i, r in card.iterrows():
         f = findings[r["id"]]
         card.at[i, "reading"] = reading(f.role, f.component, _control(f), r["reproduced"],
-                                        verdict.get(f.of, "not tested"))
+                                        verdict.get(f.of, "not tested"), f.isolates)
     return card
 
 
@@ -697,6 +719,7 @@ def score_findings(datasets: xr.Dataset | str | Path | Iterable[xr.Dataset | str
                      protocol_file=f.protocol_file, contrast=_contrast_text(f),
                      measure=f.measure, expected=f.expected, test=f.test, rule=f.rule,
                      reproduced="not tested", role=f.role, of=f.of, component=f.component,
+                     isolates=f.isolates,
                      reading=reading(f.role, f.component, _control(f), "not tested", ""),
                      note=f"needs a dataset of protocol '{f.protocol}' "
                           f"(`hcvstr run {f.protocol_file or f.protocol}`)")

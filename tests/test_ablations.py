@@ -101,7 +101,7 @@ BAD = [  # (id, old, new, message with {f} for the file)
     ("no-component", _A + _C, _A,
      "{f}: " + _ME + ": component: expected what the control keeps or varies, with ablates or "
      'variant_of, got no component key (e.g. component = "ventral-striatal gate")'),
-    ("component-alone", _A + _C, _C,
+    ("component-alone", _A + _C + 'isolates = "forward sweep"\n', _C,
      "{f}: " + _ME + ": component: expected no component without ablates or variant_of, got "
      "'ventral-striatal gate' (e.g. ablates = \"<id of the claim>\", component = "
      '"ventral-striatal gate")'),
@@ -118,6 +118,11 @@ BAD = [  # (id, old, new, message with {f} for the file)
      "{f}: " + _ME + ": protocol: expected the protocol of the claim it tests "
      "('huang2024_static'), got 'tmaze_sweep_vs_nosweep' (e.g. protocol = "
      '"huang2024_static")'),
+    ("isolates-on-a-variant", 'variant_of = "huang2024-fig10-path-shorter-with-sweeps"\n',
+     'variant_of = "huang2024-fig10-path-shorter-with-sweeps"\nisolates = "x"\n',
+     "{f}: finding 'huang2024-fig10-path-shorter-with-sweeps-as-printed': isolates: expected "
+     "isolates only with ablates (what the model has and the ablation's group lacks), got 'x' "
+     '(e.g. ablates = "<id of the claim>", isolates = "forward sweep")'),
     ("a-claims-family", 'family = "huang2024-static-final-path-as-printed"\n',
      'family = "huang2024-static-final-path"\n',
      "{f}: finding 'huang2024-static-final-path-as-printed-vs-sarsa': family: expected a "
@@ -160,8 +165,8 @@ def test_a_control_is_scored_by_the_same_rule_beside_its_claim_and_not_counted()
     # planted: the claims hold, the gated rat without a sweep does as well (not shorter)
     assert card.loc[[FIG10, FIG11], "reproduced"].tolist() == ["yes", "yes"]
     assert abl["reproduced"] == "no" and abl["role"] == "ablation" and abl["of"] == FIG10
-    assert abl["reading"] == ("carried by the ventral-striatal gate: not reproduced against "
-                              "gated-no-sweep, which has it")
+    assert abl["reading"] == ("carried by the ventral-striatal gate, not the forward sweep: not "
+                              "reproduced against gated-no-sweep, which has it")
     printed = card.loc["huang2024-fig10-path-shorter-with-sweeps-as-printed"]
     assert (printed["reproduced"], printed["reading"]) == ("yes", "holds for " + PRINTED)
     assert counted(card)["id"].tolist() == [FIG10, FIG11]
@@ -183,8 +188,8 @@ def test_a_sweep_effect_beyond_the_gate_is_reported_as_such():
     _, card = _card(controls=True, effects=beyond)
     abl = card.loc["huang2024-fig10-path-shorter-than-gated-no-sweep"]
     assert abl["reproduced"] == "yes"
-    assert abl["reading"] == ("not carried by the ventral-striatal gate alone: reproduced "
-                              "against gated-no-sweep too")
+    assert abl["reading"] == ("not carried by the ventral-striatal gate alone, the forward sweep "
+                              "adds to it: reproduced against gated-no-sweep too")
 
 
 def test_an_exact_difference_is_decided_by_its_sign():
@@ -226,6 +231,20 @@ def test_an_exact_difference_is_decided_by_its_sign():
 def test_the_words_of_an_ablation(claim, control, words):
     assert reading("ablation", "C", "g", control, claim) == words
     assert reading("claim", "", "", "yes", "yes") == ""
+
+
+def test_the_words_name_what_an_ablation_isolates():
+    assert reading("ablation", "C", "g", "no", "yes", "S") == ("carried by the C, not the S: not "
+                                                               "reproduced against g, which has it")
+    assert reading("ablation", "C", "g", "yes", "yes", "S") == ("not carried by the C alone, the S "
+                                                                "adds to it: reproduced against g "
+                                                                "too")
+    assert reading("ablation", "C", "g", "no", "no", "S") == "not reproduced against g either"
+    found = {f.id: f for f in load_findings()}
+    assert found["huang2024-static-final-path-vs-gated-dyna-q"].isolates == (
+        "forward sweep with the model's own learning rules")
+    assert {f.isolates for f in found.values() if f.role == "ablation"} == {
+        "forward sweep", "forward sweep with the model's own learning rules"}
 
 
 # -- the paper's tables -------------------------------------------------------------------------
@@ -271,8 +290,8 @@ def test_the_tables_show_each_control_beside_its_claim(reproduction):
                    "huang2024-fig11-path-steadier-than-gated-no-sweep",
                    "huang2024-fig11-path-steadier-with-sweeps-as-printed"]
     assert "| ↳ ablation: `huang2024-fig10-path-shorter-than-gated-no-sweep`" in text
-    assert ("no: *carried by the ventral-striatal gate: not reproduced against gated-no-sweep, "
-            "which has it*") in text
+    assert ("no: *carried by the ventral-striatal gate, not the forward sweep: not reproduced "
+            "against gated-no-sweep, which has it*") in text
     assert "**not counted** in the verdict" in text
     # the verdict counts the claims only
     assert "**Scorecard verdict: reproduced.**" in text

@@ -133,7 +133,7 @@ _CHECK_COLUMNS = ("id", "experiment", "claim", "contrast", "per_rat_value", "tes
                   "first_label", "first_mean", "first_sd", "first_n", "second_label",
                   "second_mean", "second_sd", "second_n", "estimate", "ci_low", "ci_high",
                   "ci_level", "statistic", "df", "p", "p_adjusted", "family", "reproduced",
-                  "note", "role", "of", "component", "reading")
+                  "note", "role", "of", "component", "isolates", "reading")
 
 #: The paper's model as printed (the group of that preset in the shipped protocols).
 PRINTED = "vte-dyna-q-printed"
@@ -145,6 +145,9 @@ GATED = ("gated-dyna-q", "gated-no-sweep")
 #: The groups of the shipped protocols that are controls, not agents the paper compared.
 CONTROLS = (*GATED, PRINTED)
 _GATE = "ventral-striatal gate"
+#: What each ablation's contrast isolates: what the model has and the gated group lacks.
+_ISOLATES = "forward sweep"
+_ISOLATES_DQ = "forward sweep with the model's own learning rules"
 _AS_PRINTED = "the paper's model as printed"
 
 
@@ -183,9 +186,12 @@ def _check(cid: str, experiment: str, claim: str, contrast: str, what: str, expe
            x: pd.Series, y: pd.Series, labels: tuple[str, str], family: str = "",
            note: str = "", test: str = "welch", role: str = "claim", of: str = "",
            component: str = "") -> dict[str, Any]:
+    isolates = {"gated-dyna-q": _ISOLATES_DQ, "gated-no-sweep": _ISOLATES}.get(
+        labels[1], "") if role == "ablation" else ""
     row = dict(id=cid, experiment=experiment, claim=claim, contrast=contrast, per_rat_value=what,
                test=test, expected="> 0" if expected == "greater" else "< 0", family=family,
-               note=note, role=role, of=of or cid, component=component, reading="")
+               note=note, role=role, of=of or cid, component=component, isolates=isolates,
+               reading="")
     if test == "paired_t":                      # the same rats on both sides
         both = x.index.intersection(y.index)
         x, y = x.loc[both], y.loc[both]
@@ -223,7 +229,8 @@ def _decide(rows: list[dict[str, Any]]) -> pd.DataFrame:
         card.at[i, "reading"] = reading(card.at[i, "role"], card.at[i, "component"],
                                         str(card.at[i, "second_label"]),
                                         card.at[i, "reproduced"],
-                                        verdict.get(card.at[i, "of"], "not tested"))
+                                        verdict.get(card.at[i, "of"], "not tested"),
+                                        str(card.at[i, "isolates"] or ""))
     return card
 
 
