@@ -33,6 +33,7 @@ import xarray as xr
 
 # hcvstr
 from hcvstr import ConfigError, GridWorld, Mover
+from hcvstr.dataset import upgrade_names
 
 __all__ = [
     "MissingData",
@@ -89,7 +90,8 @@ def check_dataset(ds: xr.Dataset, *, source: str = "dataset") -> xr.Dataset:
     Returns
     -------
     xarray.Dataset
-        ``ds`` itself.
+        ``ds``, with the names of hcvstr 0.3.0 when it was written by 0.2.x
+        (:func:`hcvstr.dataset.upgrade_names`: the values are the same).
 
     Raises
     ------
@@ -104,7 +106,7 @@ def check_dataset(ds: xr.Dataset, *, source: str = "dataset") -> xr.Dataset:
                "by `hcvstr run`, e.g. `hcvstr run tmaze_reversal -o result.nc` "
                "(schema: docs/datasets.md)")
         raise ConfigError(msg)
-    return ds
+    return upgrade_names(ds)
 
 
 def open_result(path: str | Path | xr.Dataset) -> xr.Dataset:

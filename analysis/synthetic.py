@@ -302,7 +302,7 @@ def build_dataset(*, protocol: str, groups: Sequence[str], phases: Sequence[str]
             var.attrs["units"] = units
     pname = tomllib.loads(protocol).get("protocol", {}).get("name", "synthetic")
     ds.attrs.update(protocol=protocol, protocol_name=pname, protocol_file=f"{pname}.toml",
-                    hcvstr_version="synthetic", root_seed=0, Conventions="CF-1.8",
+                    hcvstr_version="synthetic", root_seed=0, Conventions="CF-1.11",
                     created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     max_depth=max_depth, sweep_cert_thr=sweep_cert_thr, max_steps=200)
     return ds
@@ -352,7 +352,8 @@ def _trajectories(n_s: int, record: list[int], paths, sweeps, max_depth: int) ->
         sx[s, r, step], sy[s, r, step] = cells[..., 0], cells[..., 1]
         depth = np.isfinite(cells[..., 0]).sum(axis=1).max()
         td[s, r, step] = int(depth)
-    d3, d5 = ("subject", "recorded", "step"), ("subject", "recorded", "step", "branch", "depth")
+    d3 = ("subject", "recorded", "step")
+    d5 = ("subject", "recorded", "step", "branch", "sweep_step")
     return {"traj_x": (d3, tx), "traj_y": (d3, ty), "traj_action": (d3, ta),
             "traj_reward": (d3, tr), "traj_depth": (d3, td), "traj_certainty": (d3, tc),
             "sweep_x": (d5, sx), "sweep_y": (d5, sy)}

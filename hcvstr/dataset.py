@@ -36,9 +36,19 @@ from .rat import History
 from .task import AREAS, SubjectRun
 from .worlds import ACTIONS, move_actions
 
-__all__ = ["Var", "VARIABLES", "subject_dataset", "combine", "write_atomic", "read", "run_key",
-           "PartStore", "describe_result", "history_dataset", "lesion_label", "lesion_active",
-           "action_flags"]
+__all__ = ["Var", "VARIABLES", "CONVENTIONS", "RENAMED", "subject_dataset", "combine",
+           "write_atomic", "read", "upgrade_names", "run_key", "PartStore", "describe_result",
+           "history_dataset", "lesion_label", "lesion_active", "action_flags"]
+
+#: The CF version the datasets follow: CF-1.9 and later allow the netCDF-4 64-bit integers
+#: every integer variable is stored as (CF-1.8 does not), so they are declared rather than
+#: narrowed to int32, which would change the dtype readers get back.
+CONVENTIONS = "CF-1.11"
+
+#: Names of datasets written by hcvstr 0.2.x and their names since 0.3.0 (dimension ``depth``
+#: read as a CF vertical axis; a string coordinate variable ``area``, where CF wants coordinate
+#: variables numeric). :func:`upgrade_names` renames them when an old file is read.
+RENAMED = {"depth": "sweep_step", "area": "area_name"}
 
 
 @dataclass(frozen=True)
@@ -52,7 +62,8 @@ class Var:
 
 
 _SE, _EV = ("subject", "episode"), ("event",)
-_TR, _SW = ("subject", "recorded", "step"), ("subject", "recorded", "step", "branch", "depth")
+_TR = ("subject", "recorded", "step")
+_SW = ("subject", "recorded", "step", "branch", "sweep_step")
 
 #: Coordinates and variables of the dataset, in the order written (``docs/datasets.md``).
 VARIABLES: dict[str, Var] = {
@@ -101,10 +112,10 @@ VARIABLES: dict[str, Var] = {
     "traj_reward": Var(_TR, "float", "reward of each step", "1"),
     "traj_depth": Var(_TR, "int", "forward-sweep depth of each step's decision", "1"),
     "traj_certainty": Var(_TR, "float", "final decision certainty of each step", "1"),
-    "sweep_x": Var(_SW, "float", "column each sweep branch reached at each depth (decoded "
+    "sweep_x": Var(_SW, "float", "column each sweep branch reached at each sweep step "
+                                 "(decoded theta sequence)", "1"),
+    "sweep_y": Var(_SW, "float", "row each sweep branch reached at each sweep step (decoded "
                                  "theta sequence)", "1"),
-    "sweep_y": Var(_SW, "float", "row each sweep branch reached at each depth (decoded theta "
-                                 "sequence)", "1"),
     # only when a group's lesion begins at a later phase (lesion_from)
     "lesion_active": Var(("subject", "episode", "area"), "bool", "the area was silenced in the "
                                                                  "trial", "1"),
@@ -133,11 +144,11 @@ def lesion_active(ds: xr.Dataset) -> xr.DataArray:
     on = np.array([[any(part.split("=")[0] == area for part in label.split(", "))
                     for area in AREAS] for label in labels], dtype=bool)
     values = np.broadcast_to(on[:, None, :], (len(labels), ds.sizes["episode"], len(AREAS)))
-    return xr.DataArray(values.copy(), dims=("subject", "episode", "area"),
+    return _area_index(xr.DataArray(values.copy(), dims=("subject", "episode", "area"),
                         coords={"subject": ds["subject"].values, "episode": ds["episode"].values,
-                                "area": list(AREAS)},
+                                "area_name": ("area", list(AREAS))},
                         name="lesion_active", attrs={"long_name": VARIABLES["lesion_active"]
-                                                     .long_name, "units": "1"})
+                                                     .long_name, "units": "1"}))
 
 
 def run_key(protocol: Protocol) -> str:
@@ -251,7 +262,7 @@ def history_dataset(history: History) -> xr.Dataset:
         put(f"event_{name}", ("event",), values)
     return xr.Dataset(data, coords={"episode": ("episode", np.arange(n, dtype=np.int64),
                                                 {"long_name": "episode index", "units": "1"})},
-                      attrs={"Conventions": "CF-1.8",
+                      attrs={"Conventions": CONVENTIONS,
                              "source": f"hcvstr {__version__} simulation (Rat.run)"})
 
 
@@ -297,11 +308,13 @@ def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.D
         coords["branch"] = ("branch", np.array(move_actions(protocol.moves), dtype=np.int64),
                             {"long_name": "first action of the sweep branch", "units": "1",
                              **action_flags(protocol.moves)})
-        coords["depth"] = ("depth", np.arange(1, protocol.sweep_depth + 1, dtype=np.int64),
-                           {"long_name": "sweep depth", "units": "1"})
-    if "lesion_active" in cols:
-        coords["area"] = ("area", np.array(AREAS, dtype=str),
-                          {"long_name": "lesionable brain area"})
+        coords["sweep_step"] = ("sweep_step",
+                                np.arange(1, protocol.sweep_depth + 1, dtype=np.int64),
+                                {"long_name": "step of the forward sweep along its branch (1: "
+                                              "the cell of the first action)", "units": "1"})
+    if "lesion_active" in cols:                 # names on the dim, not a (numeric) coord var
+        coords["area_name"] = ("area", np.array(AREAS, dtype=str),
+                               {"long_name": "lesionable brain area"})
     data = {}
     for name, var in VARIABLES.items():
         if name not in cols:
@@ -313,7 +326,7 @@ def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.D
             labels.update(action_flags(protocol.moves))
         entry = (var.dims, np.asarray(cols[name], dtype=_DTYPES[var.dtype]), labels)
         (coords if name in _COORDS else data)[name] = entry
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return _area_index(xr.Dataset(data, coords=coords, attrs=attrs))
 
 
 def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
@@ -348,10 +361,9 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
         "subjects_per_group": protocol.subjects,
         "episodes_scale": protocol.episodes_scale,
         "created": created,
-        "Conventions": "CF-1.8",
+        "Conventions": CONVENTIONS,
         "source": f"hcvstr {__version__} simulation (model of Huang, Zhang & Ruan 2024), "
                   f"protocol {protocol.name} ({Path(protocol.source).name})",
-        "references": "\n".join(protocol.references),
         "history": f"{created} hcvstr {__version__}: ran protocol {Path(protocol.source).name}"
                    f" (seed {protocol.seed}, {protocol.subjects} subjects per group, episodes "
                    f"scale {protocol.episodes_scale:g})",
@@ -359,6 +371,8 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
         "sweep_cert_thr": p.sweep_cert_thr,
         "max_steps": protocol.rewards.max_steps,
     }
+    if protocol.references:                 # CF: an attribute only when it holds something
+        attrs["references"] = "\n".join(protocol.references)
     if protocol.moves != 8:                 # absent: 8 (as in every dataset before the key)
         attrs["moves"] = protocol.moves
     attrs.update(dataset_attrs())           # versions, CPU, platform, git state (provenance)
@@ -391,9 +405,33 @@ def write_atomic(ds: xr.Dataset, path: Path) -> None:
 
 
 def read(path: Path) -> xr.Dataset:
-    """Load a dataset fully into memory and close its file."""
+    """Load a dataset fully into memory and close its file (old names: :func:`upgrade_names`)."""
     with xr.open_dataset(path, engine="netcdf4") as ds:
-        return ds.load()
+        return upgrade_names(ds.load())
+
+
+def upgrade_names(ds: xr.Dataset) -> xr.Dataset:
+    """A dataset of hcvstr 0.2.x with the names of 0.3.0 (:data:`RENAMED`); others unchanged.
+
+    The values are the same: the sweep's dimension ``depth`` becomes ``sweep_step``, and the
+    area names (coordinate ``area``) become the coordinate ``area_name`` on dimension ``area``.
+    """
+    if "depth" in ds.dims and "sweep_step" not in ds.dims:
+        ds = ds.rename({"depth": "sweep_step"})
+    if "area" in ds.variables and "area_name" not in ds.variables:
+        ds = ds.rename_vars({"area": "area_name"}).drop_indexes("area_name")
+    return _area_index(ds)
+
+
+def _area_index(ds):
+    """Index the area names, so that ``sel(area_name="hippocampus")`` works (not in the file).
+
+    CF wants a coordinate variable (one named like its dimension) numeric, so the names are an
+    auxiliary coordinate ``area_name`` of the dimension ``area``; xarray indexes it here.
+    """
+    if "area_name" in ds.coords and "area_name" not in ds.indexes:
+        ds = ds.set_xindex("area_name")
+    return ds
 
 
 def _write_part(ds: xr.Dataset, path: Path) -> None:

@@ -35,8 +35,10 @@ def test_lesion_units_and_provenance(tmp_path, mini):
         else:
             assert v.attrs.get("units") == "1", (name, v.attrs.get("units"))
         assert v.attrs.get("long_name"), name
-    for attr in ("source", "history", "references"):
+    for attr in ("source", "history"):
         assert attr in ds.attrs, attr
+    assert "references" not in ds.attrs       # the protocol has none: CF, no empty attribute
+    assert ds.attrs["Conventions"] == "CF-1.11"
     history = ds.attrs["history"]
     assert history.startswith(ds.attrs["created"]) and "mini.toml" in history
     assert "hcvstr" in ds.attrs["source"]

@@ -310,12 +310,12 @@ def test_lesion_active_switches_at_the_named_phase(detour, detour_ds):
     ds = detour_ds
     flags = ds["lesion_active"]
     assert flags.dims == ("subject", "episode", "area")
-    assert list(ds["area"].values) == ["hippocampus", "ventral_striatum", "dorsal_striatum"]
-    hip = flags.sel(area="hippocampus").values
+    assert list(ds["area_name"].values) == ["hippocampus", "ventral_striatum", "dorsal_striatum"]
+    hip = flags.sel(area_name="hippocampus").values
     expected = np.zeros((4, 25), dtype=bool)
     expected[2:, 20:] = True                                     # post-lesion rats, test phase
     np.testing.assert_array_equal(hip, expected)
-    assert not flags.sel(area=["ventral_striatum", "dorsal_striatum"]).values.any()
+    assert not flags.sel(area_name=["ventral_striatum", "dorsal_striatum"]).values.any()
     assert list(ds.lesion.values) == ["none", "none", "hippocampus=1.0", "hippocampus=1.0"]
     # without a hippocampus from the test phase on: no sweep beyond depth 1 there, before it yes
     depth = ds.sweep_depth_mean.values
@@ -327,7 +327,7 @@ def test_lesion_active_is_derived_when_every_lesion_acts_from_the_start(mini):
     ds = run_protocol(str(mini))
     flags = lesion_active(ds)
     assert flags.dims == ("subject", "episode", "area")
-    np.testing.assert_array_equal(flags.sel(area="hippocampus").values,
+    np.testing.assert_array_equal(flags.sel(area_name="hippocampus").values,
                                   np.repeat([[False], [False], [True], [True]], 4, axis=1))
 
 
