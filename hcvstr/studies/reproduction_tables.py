@@ -265,6 +265,9 @@ def _load_all(reproduction_dir: str | Path) -> dict[str, Reproduction]:
                    key=lambda p: (order.index(p.parent.name) if p.parent.name in order
                                   else len(order), p.parent.name))
     reps = {p.parent.name: load_reproduction(p.parent) for p in found}
+    # a paper's reproduction says which paper it is; other studies beside them (the seeds
+    # study's reproduction/seeds/) keep run.json files of their own kind
+    reps = {name: rep for name, rep in reps.items() if "paper" in rep.meta}
     if not reps:
         raise ConfigError(f"{root}: no reproduction found (expected <paper>/run.json written "
                           "by `hcvstr reproduce all -o DIR`)")
