@@ -740,8 +740,9 @@ def _maze(ck: _Checker, maze: Mapping
     movers = tuple(Mover.from_mapping(m, source=f"{ck.where(('maze', 'movers', i))}: "
                                                 f"maze.movers[{i}]")
                    for i, m in enumerate(raw))
-    try:
-        GridWorld(layout, rewards=rewards, movers=movers, source=ck.source, moves=moves)
+    try:                # the movers' tracks are checked by building a world (with none: no need)
+        if movers:
+            GridWorld(layout, rewards=rewards, movers=movers, source=ck.source, moves=moves)
     except ConfigError as err:                  # name the mover's line as well
         msg = str(err)
         m = re.search(r"maze\.movers\[(\d+)\]", msg)

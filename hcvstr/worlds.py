@@ -36,7 +36,6 @@ from __future__ import annotations
 
 # basic
 import textwrap
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -149,40 +148,180 @@ def _neighbours(free: np.ndarray, x: int, y: int, moves: int = 8):
         yield nx, ny
 
 
+def _open_moves(free: np.ndarray, moves: int = 8) -> list[tuple[int, np.ndarray]]:
+    """For each action of the move set, where it is a choosable, collision-free move.
+
+    Returns ``[(a, mask), ...]`` with ``mask`` (height, width) True at the free cells from which
+    action ``a`` enters a free cell (a diagonal: with both orthogonal cells it passes free), as
+    :func:`_neighbours` yields them, for the whole grid at once.
+    """
+    h, w = free.shape
+    fp = np.zeros((h + 2, w + 2), dtype=bool)
+    fp[1:-1, 1:-1] = free
+
+    def shifted(dx: int, dy: int) -> np.ndarray:
+        return fp[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+
+    out = []
+    for a in move_actions(moves):
+        dx, dy = int(DX[a]), int(DY[a])
+        mask = free & shifted(dx, dy)
+        if dx != 0 and dy != 0:
+            mask &= shifted(dx, 0) & shifted(0, dy)
+        out.append((a, mask))
+    return out
+
+
+@njit(cache=True)
+def _bfs(free, sx, sy, diagonals, dist):
+    """Breadth-first search from (sx, sy) over the moves :func:`_neighbours` yields; O(cells).
+
+    Fills ``dist`` (height, width; -1 on entry) with the fewest moves from the start, -1 where
+    no sequence of moves reaches. The start is searched from even on an obstacle.
+    """
+    h, w = free.shape
+    queue = np.empty(h * w + 1, dtype=np.int64)
+    dist[sy, sx] = 0
+    queue[0] = sy * w + sx
+    head, tail = 0, 1
+    while head < tail:
+        y, x = divmod(queue[head], w)
+        head += 1
+        d = dist[y, x] + 1
+        for a in range(8):
+            dx, dy = DX[a], DY[a]
+            if dx != 0 and dy != 0 and not diagonals:
+                continue
+            nx, ny = x + dx, y + dy
+            if nx < 0 or ny < 0 or nx >= w or ny >= h or not free[ny, nx] or dist[ny, nx] >= 0:
+                continue
+            if dx != 0 and dy != 0 and not (free[y, nx] and free[ny, x]):
+                continue
+            dist[ny, nx] = d
+            queue[tail] = ny * w + nx
+            tail += 1
+
+
+@njit(cache=True)
+def _succ_cells(cell_of, cell_x, cell_y, out):
+    """Fill ``out[c, k]`` with the cell through displacement slot ``k`` of cell ``c``; O(cells).
+
+    -1 for an obstacle or off the grid; ``k = (dy + 1) * 3 + (dx + 1)``.
+    """
+    h, w = cell_of.shape
+    for c in range(cell_x.shape[0]):
+        x = cell_x[c]
+        y = cell_y[c]
+        for k in range(9):
+            nx = x + k % 3 - 1
+            ny = y + k // 3 - 1
+            out[c, k] = cell_of[ny, nx] if 0 <= nx < w and 0 <= ny < h else -1
+
+
+def _distances(free: np.ndarray, start: tuple[int, int], moves: int) -> np.ndarray:
+    """(height, width) int32 fewest moves from ``start`` (:func:`_bfs`), -1 where unreachable."""
+    move_actions(moves)                                   # a bad move set: its message
+    free = np.ascontiguousarray(free, dtype=np.bool_)
+    dist = np.full(free.shape, -1, dtype=np.int32)
+    _bfs(free, int(start[0]), int(start[1]), moves == 8, dist)
+    return dist
+
+
 def reachable_from(free: np.ndarray, start: tuple[int, int], moves: int = 8) -> np.ndarray:
     """Boolean (height, width) mask of the cells reachable from ``start`` under the move rules."""
-    seen = np.zeros_like(free, dtype=bool)
-    seen[start[1], start[0]] = True
-    queue = deque([start])
-    while queue:
-        x, y = queue.popleft()
-        for nx, ny in _neighbours(free, x, y, moves):
-            if not seen[ny, nx]:
-                seen[ny, nx] = True
-                queue.append((nx, ny))
-    return seen
+    return _distances(free, start, moves) >= 0
 
 
 def shortest_path_length(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                          moves: int = 8) -> int:
     """Fewest moves from ``start`` to ``goal`` (breadth-first search); -1 if unreachable."""
-    dist = {start: 0}
-    queue = deque([start])
-    while queue:
-        cell = queue.popleft()
-        if cell == goal:
-            return dist[cell]
-        for nxt in _neighbours(free, *cell, moves):
-            if nxt not in dist:
-                dist[nxt] = dist[cell] + 1
-                queue.append(nxt)
-    return -1
+    return int(_distances(free, start, moves)[goal[1], goal[0]])
 
 
 def _unreachable_hint(moves: int) -> str:
     """How the move rules are stated in a message about an unreachable place."""
     return ("moves = 4: orthogonal moves only" if moves == 4
             else "diagonals may not cut a corner of an obstacle")
+
+
+def _scan_grid(lines: list[str], source: str):
+    """Parse the rows cell by cell, raising ConfigError at the first malformed cell or row.
+
+    The reference of :func:`_parse_grid` (which returns the same for a well-formed layout)
+    and the path that names the first error of a malformed one, in reading order.
+    """
+    width = len(lines[0])
+    free = np.zeros((len(lines), width), dtype=bool)
+    start = None
+    places: dict[str, tuple[int, int]] = {}
+    choice: list[tuple[int, int]] = []
+    for y, line in enumerate(lines):
+        if len(line) != width:
+            raise ConfigError(
+                f"{source}: row {y + 1} has {len(line)} columns, expected {width} like row 1 "
+                "(every row of the maze must have the same length)")
+        for x, ch in enumerate(line):
+            where = f"{source}: row {y + 1}, column {x + 1}"
+            if ch == "#":
+                continue
+            if ch == ".":
+                pass
+            elif ch == "S":
+                if start is not None:
+                    raise ConfigError(f"{where}: a second 'S'; the maze must have exactly one "
+                                      f"start (the first is at row {start[1] + 1}, column "
+                                      f"{start[0] + 1})")
+                start = (x, y)
+            elif ch == "C":
+                choice.append((x, y))
+            elif ch in _PLACE_CHARS:
+                if ch in places:
+                    px, py = places[ch]
+                    raise ConfigError(f"{where}: place '{ch}' appears twice (also at row {py + 1}, "
+                                      f"column {px + 1}); each letter names one cell")
+                places[ch] = (x, y)
+            else:
+                raise ConfigError(f"{where}: unknown character {ch!r}; expected '#' (obstacle), "
+                                  "'.' (free), 'S' (start), 'C' (choice point) or a capital letter "
+                                  "(a named place)")
+            free[y, x] = True
+    return free, start, places, choice
+
+
+_CODE_FREE = np.zeros(128, dtype=bool)
+_CODE_FREE[[ord(ch) for ch in "." + "S" + "C" + "".join(sorted(_PLACE_CHARS))]] = True
+_CODE_PLACE = np.zeros(128, dtype=bool)
+_CODE_PLACE[[ord(ch) for ch in _PLACE_CHARS]] = True
+
+
+def _parse_grid(lines: list[str]):
+    """Parse well-formed rows with whole-array operations; None if anything is malformed.
+
+    Returns ``(free, start, places, choice)`` as :func:`_scan_grid` does (places and choice
+    points in reading order), or None for a ragged row, an unknown character, a start that is
+    missing or repeated, or a repeated place letter (:func:`_scan_grid` then names it).
+    """
+    width = len(lines[0])
+    if any(len(line) != width for line in lines):
+        return None
+    codes = np.frombuffer("".join(lines).encode("utf-32-le"), dtype="<u4")
+    codes = codes.reshape(len(lines), width)
+    if codes.size and int(codes.max()) >= 128:
+        return None
+    free = _CODE_FREE[codes]
+    if not (free | (codes == ord("#"))).all():
+        return None
+    sy, sx = np.nonzero(codes == ord("S"))
+    if sx.size != 1:
+        return None
+    py, px = np.nonzero(_CODE_PLACE[codes])
+    letters = [chr(c) for c in codes[py, px]]
+    if len(set(letters)) != len(letters):
+        return None
+    places = {ch: (int(x), int(y)) for ch, x, y in zip(letters, px, py, strict=True)}
+    cy, cx = np.nonzero(codes == ord("C"))
+    choice = [(int(x), int(y)) for x, y in zip(cx, cy, strict=True)]
+    return free, (int(sx[0]), int(sy[0])), places, choice
 
 
 def parse_layout(text: str, *, source: str = "layout", moves: int = 8,
@@ -224,41 +363,10 @@ def parse_layout(text: str, *, source: str = "layout", moves: int = 8,
         lines.pop()
     if not lines:
         raise ConfigError(f"{source}: the layout is empty (e.g. \"#####\\n#A.B#\\n##S##\\n#####\")")
-    width = len(lines[0])
-    free = np.zeros((len(lines), width), dtype=bool)
-    start = None
-    places: dict[str, tuple[int, int]] = {}
-    choice: list[tuple[int, int]] = []
-    for y, line in enumerate(lines):
-        if len(line) != width:
-            raise ConfigError(
-                f"{source}: row {y + 1} has {len(line)} columns, expected {width} like row 1 "
-                "(every row of the maze must have the same length)")
-        for x, ch in enumerate(line):
-            where = f"{source}: row {y + 1}, column {x + 1}"
-            if ch == "#":
-                continue
-            if ch == ".":
-                pass
-            elif ch == "S":
-                if start is not None:
-                    raise ConfigError(f"{where}: a second 'S'; the maze must have exactly one "
-                                      f"start (the first is at row {start[1] + 1}, column "
-                                      f"{start[0] + 1})")
-                start = (x, y)
-            elif ch == "C":
-                choice.append((x, y))
-            elif ch in _PLACE_CHARS:
-                if ch in places:
-                    px, py = places[ch]
-                    raise ConfigError(f"{where}: place '{ch}' appears twice (also at row {py + 1}, "
-                                      f"column {px + 1}); each letter names one cell")
-                places[ch] = (x, y)
-            else:
-                raise ConfigError(f"{where}: unknown character {ch!r}; expected '#' (obstacle), "
-                                  "'.' (free), 'S' (start), 'C' (choice point) or a capital letter "
-                                  "(a named place)")
-            free[y, x] = True
+    parsed = _parse_grid(lines)
+    if parsed is None:                 # a malformed layout: the scan that names the first error
+        parsed = _scan_grid(lines, source)
+    free, start, places, choice = parsed
     if start is None:
         raise ConfigError(f"{source}: no 'S' in the layout; mark the start cell with 'S' "
                           "(e.g. \"#####\\n#A.B#\\n##S##\\n#####\")")
@@ -285,14 +393,14 @@ def union_layout(base: Layout, layouts: Sequence[Layout]) -> Layout:
         free |= lay.free
     if np.array_equal(free, base.free):
         return base
-    rows = [["." if ok else "#" for ok in row] for row in free]
+    chars = np.where(free, np.uint8(ord(".")), np.uint8(ord("#")))
     for x, y in base.choice_points:
-        rows[y][x] = "C"
+        chars[y, x] = ord("C")
     for name, (x, y) in base.places.items():
-        rows[y][x] = name
-    rows[base.start[1]][base.start[0]] = "S"
-    return Layout("\n".join("".join(r) for r in rows), free, base.start, dict(base.places),
-                  base.choice_points)
+        chars[y, x] = ord(name)
+    chars[base.start[1], base.start[0]] = ord("S")
+    text = b"\n".join(row.tobytes() for row in chars).decode("ascii")
+    return Layout(text, free, base.start, dict(base.places), base.choice_points)
 
 
 @dataclass(frozen=True)
@@ -628,13 +736,13 @@ class GridWorld:
         self.choice_cells = np.zeros(self.n_cells, dtype=bool)
         if choice_points == "auto":
             if lay.choice_points:
-                for x, y in lay.choice_points:
-                    self.choice_cells[self.cell_of[y, x]] = True
+                cx, cy = np.array(lay.choice_points, dtype=np.int64).T
+                self.choice_cells[self.cell_of[cy, cx]] = True
             else:
-                open_nb = np.array([sum(1 for _ in _neighbours(lay.free, int(x), int(y),
-                                                               self.moves))
-                                    for x, y in zip(self.cell_x, self.cell_y, strict=True)])
-                self.choice_cells[:] = open_nb > 2
+                open_nb = np.zeros(lay.free.shape, dtype=np.int8)
+                for _, mask in _open_moves(lay.free, self.moves):
+                    open_nb += mask
+                self.choice_cells[:] = open_nb[lay.free] > 2
         self.place_id = np.full(self.n_cells, -1, dtype=np.int64)
         self.place_names = tuple(self.places)
         for i, name in enumerate(self.place_names):
@@ -651,20 +759,16 @@ class GridWorld:
 
     # -- construction ---------------------------------------------------------------------------
     def _build_tables(self):
-        h, w = self.cell_of.shape
         nc = self.n_cells
-        succ_cell = np.full((nc, 9), -1, dtype=np.int64)
-        for c in range(nc):
-            x, y = int(self.cell_x[c]), int(self.cell_y[c])
-            for k in range(9):
-                dx, dy = k % 3 - 1, k // 3 - 1
-                nx, ny = x + dx, y + dy
-                if 0 <= nx < w and 0 <= ny < h:
-                    succ_cell[c, k] = self.cell_of[ny, nx]
+        succ_cell = np.empty((nc, 9), dtype=np.int64)
+        _succ_cells(self.cell_of, self.cell_x, self.cell_y, succ_cell)
         choosable = self._choosable_cells(self.layout.free)
-        offs = (np.arange(self.n_contexts, dtype=np.int64) * nc)[:, None, None]
-        succ = np.where(succ_cell[None] >= 0, succ_cell[None] + offs, -1)
-        self.succ = np.ascontiguousarray(succ.reshape(self.n_states, 9))
+        if self.n_contexts == 1:
+            self.succ = succ_cell
+        else:
+            offs = (np.arange(self.n_contexts, dtype=np.int64) * nc)[:, None, None]
+            succ = np.where(succ_cell[None] >= 0, succ_cell[None] + offs, -1)
+            self.succ = np.ascontiguousarray(succ.reshape(self.n_states, 9))
         self.choosable = np.ascontiguousarray(np.tile(choosable, (self.n_contexts, 1)))
         self.choosable_cell = choosable
 
@@ -675,17 +779,18 @@ class GridWorld:
         passes are open (the corner rule) and the move set has diagonals.
         """
         h, w = free.shape
-        choosable = np.zeros((self.n_cells, 8), dtype=bool)
-        for c in range(self.n_cells):
-            x, y = int(self.cell_x[c]), int(self.cell_y[c])
-            for a in range(8):
-                dx, dy = int(DX[a]), int(DY[a])
-                if dx != 0 and dy != 0:
-                    ok = (self.moves == 8 and 0 <= x + dx < w and 0 <= y + dy < h
-                          and free[y, x + dx] and free[y + dy, x])
-                else:
-                    ok = True
-                choosable[c, a] = ok
+        fp = np.zeros((h + 2, w + 2), dtype=bool)     # closed off the grid
+        fp[1:-1, 1:-1] = free
+        cells = self.layout.free                      # the world's cells, in cell order
+        choosable = np.ones((self.n_cells, 8), dtype=bool)
+        for a in range(8):
+            dx, dy = int(DX[a]), int(DY[a])
+            if dx != 0 and dy != 0:
+                if self.moves != 8:
+                    choosable[:, a] = False
+                    continue
+                both = fp[1:-1, 1 + dx:1 + dx + w] & fp[1 + dy:1 + dy + h, 1:-1]
+                choosable[:, a] = both[cells]
         return choosable
 
     def maze_for(self, free: np.ndarray | None = None) -> Maze:
@@ -929,18 +1034,21 @@ class GridWorld:
         collides : ndarray of bool, shape (n_states, 8)
             Whether the action is a collision.
         """
-        nxt = np.full((self.n_states, 8), -1, dtype=np.int64)
-        col = np.zeros((self.n_states, 8), dtype=bool)
-        empty = np.zeros_like(self.occ)
-        for s in range(self.n_states):
-            c = s % self.n_cells
-            off = s - c
-            for a in range(8):
-                if not self.choosable[s, a]:
-                    continue
-                c2, hit = resolve_move(c, a, self.cell_x, self.cell_y, self.cell_of, empty)
-                nxt[s, a] = off + c2
-                col[s, a] = hit
+        nc = self.n_cells
+        cell_next = np.empty((nc, 8), dtype=np.int64)
+        cell_hit = np.empty((nc, 8), dtype=bool)
+        succ = self.succ[:nc]                   # context 0: the cells themselves
+        for a in range(8):                      # resolve_move against walls only
+            dx, dy = int(DX[a]), int(DY[a])
+            target = succ[:, ACTION_SLOT[a]]
+            hit = target < 0
+            if dx != 0 and dy != 0:
+                hit |= (succ[:, (dx + 1) + 3] < 0) | (succ[:, 3 * (dy + 1) + 1] < 0)
+            cell_hit[:, a] = hit
+            cell_next[:, a] = np.where(hit, np.arange(nc), target)
+        offs = np.repeat(np.arange(self.n_contexts, dtype=np.int64) * nc, nc)[:, None]
+        nxt = np.where(self.choosable, np.tile(cell_next, (self.n_contexts, 1)) + offs, -1)
+        col = self.choosable & np.tile(cell_hit, (self.n_contexts, 1))
         return nxt, col
 
     # -- Python-level stepping (Gymnasium adapter, tests) ------------------------------------------

@@ -1,0 +1,165 @@
+"""World construction by whole-array operations: every array equals the per-cell loops' own.
+
+The reference is the loops world construction used before (tests/_reference_world.py), applied
+to the shipped protocols' mazes and phase layouts and to seeded random mazes with walls, a
+moving obstacle, several goals and both move sets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hcvstr import ConfigError, GridWorld
+from hcvstr.protocol import load_protocol, shipped_protocols
+from hcvstr.worlds import (
+    Mover,
+    parse_layout,
+    reachable_from,
+    shortest_path_length,
+    union_layout,
+)
+from tests import _reference_world as ref
+
+WORLD_ARRAYS = ("cell_x", "cell_y", "cell_of", "succ", "choosable", "choosable_cell",
+                "choice_cells", "place_id", "track_cells")
+
+
+def _same(a, b, what):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape, what
+    assert np.array_equal(a, b), what
+
+
+def _same_layout(new, old):
+    assert new.text == old.text
+    _same(new.free, old.free, "free")
+    assert new.start == old.start
+    assert list(new.places.items()) == list(old.places.items())   # reading order too
+    assert new.choice_points == old.choice_points
+
+
+def _parse_both(text, moves, check_reachable=True):
+    """Both parsers' layouts, or both their (identical) error messages."""
+    try:
+        old = ref.parse_layout(text, source="m.toml", moves=moves,
+                               check_reachable=check_reachable)
+    except ConfigError as err:
+        with pytest.raises(ConfigError) as new_err:
+            parse_layout(text, source="m.toml", moves=moves, check_reachable=check_reachable)
+        assert str(new_err.value) == str(err)
+        return None
+    new = parse_layout(text, source="m.toml", moves=moves, check_reachable=check_reachable)
+    _same_layout(new, old)
+    return new
+
+
+def _check_world(world, phase_frees=()):
+    """Every array of ``world`` (and of its mazes for ``phase_frees``) against the loops'."""
+    old = ref.ReferenceTables(world)
+    for name in ("succ", "choosable", "choosable_cell", "choice_cells"):
+        _same(getattr(world, name), getattr(old, name), name)
+    for name, arr in zip(world.maze._fields, world.maze, strict=True):
+        if isinstance(arr, np.ndarray):
+            _same(arr, getattr(world, name), f"maze.{name}")
+    nxt, col = world.transition_table()
+    old_nxt, old_col = old.transition_table()
+    _same(nxt, old_nxt, "transition_table next")
+    _same(col, old_col, "transition_table collides")
+    lay = world.layout
+    ends = [lay.start, *lay.places.values()]
+    for a in ends:
+        _same(reachable_from(lay.free, a, world.moves),
+              ref.reachable_from(lay.free, a, world.moves), f"reachable from {a}")
+        for b in ends:
+            assert shortest_path_length(lay.free, a, b, world.moves) == \
+                ref.shortest_path_length(lay.free, a, b, world.moves), (a, b)
+    for free in phase_frees:
+        _same(world.maze_for(free).choosable_cell, old._choosable_cells(free),
+              "a phase's choosable_cell")
+
+
+def _raw_layouts(protocol):
+    import tomllib
+
+    data = tomllib.loads(protocol.text)
+    return data["maze"]["layout"], [ph["layout"] for ph in data["phases"] if "layout" in ph]
+
+
+@pytest.mark.parametrize("name", sorted(shipped_protocols()))
+def test_shipped_worlds_equal_the_per_cell_loops(name):
+    p = load_protocol(name)
+    base_text, phase_texts = _raw_layouts(p)
+    base = _parse_both(base_text, p.moves)
+    phases = [_parse_both(t, p.moves, check_reachable=False) for t in phase_texts]
+    if phases:
+        _same_layout(union_layout(base, phases), ref.union_layout(base, phases))
+        for free in (ph.free for ph in phases):
+            _check_reachable_everywhere(free, base, p.moves)
+    world = p.world()
+    _check_world(world, [ph.free for ph in phases])
+    for letter in world.place_names:           # the goal arrays read only the cells' coordinates
+        phi, term = world.goal_arrays(letter)
+        assert phi.shape == term.shape == (world.n_cells,)
+
+
+def _check_reachable_everywhere(free, base, moves):
+    for xy in [base.start, *base.places.values()]:
+        _same(reachable_from(free, xy, moves), ref.reachable_from(free, xy, moves), "phase reach")
+
+
+def _random_maze(rng, moves):
+    """A seeded random maze: walls, S, 2-4 goals, a few C marks, one 2×2 mover's corridor."""
+    h, w = rng.integers(8, 30, size=2)
+    grid = np.where(rng.random((h, w)) < rng.uniform(0.1, 0.45), "#", ".").astype("<U1")
+    grid[0, :] = grid[-1, :] = "#"
+    grid[:, 0] = grid[:, -1] = "#"
+    ty = int(rng.integers(1, h - 3))
+    grid[ty:ty + 2, 1:w - 1] = "."                 # the mover's corridor (rows ty, ty + 1)
+    free = [(int(x), int(y)) for y, x in zip(*np.nonzero(grid == "."), strict=True)
+            if not ty <= y < ty + 2]
+    picks = rng.choice(len(free), size=min(len(free), 6), replace=False)
+    letters = ["S", *rng.choice(list("ABGDEF"), size=3, replace=False)]
+    marks = letters + (["C", "C"] if rng.random() < 0.5 else [])
+    for (x, y), ch in zip([free[i] for i in picks], marks, strict=False):
+        grid[y, x] = ch
+    text = "\n".join("".join(row) for row in grid)
+    mover = Mover((2, 2), ((1, ty), (w - 3, ty)), 0.5)
+    return text, mover
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_worlds_equal_the_per_cell_loops(seed):
+    rng = np.random.default_rng(seed)
+    moves = (8, 4)[seed % 2]
+    text, mover = _random_maze(rng, moves)
+    lay = _parse_both(text, moves, check_reachable=False)
+    _parse_both(text, moves)                       # unreachable places: the same message
+    world = GridWorld(lay, movers=[mover], moves=moves, n_contexts=1 + seed % 3)
+    closed = lay.free & (rng.random(lay.free.shape) < 0.8)
+    closed[lay.start[1], lay.start[0]] = True
+    _check_world(world, [closed])
+    assert world.track_cells.sum() > 0
+
+
+@pytest.mark.parametrize("text", [
+    "#####\n#S.A#\n####",            # a ragged row
+    "#####\n#S.a#\n#####",           # an unknown character
+    "#####\n#S.é#\n#####",           # one beyond ASCII
+    "#####\n#S.S#\n#####",           # a second start
+    "######\n#SA.A#\n######",        # a repeated place
+    "#####\n#A.B#\n#####",           # no start
+    "#####\n#S#A#\n#####",           # a place that cannot be reached
+])
+def test_malformed_layouts_give_the_per_cell_loops_message(text):
+    _parse_both(text, 8)
+
+
+def test_an_open_maze_world_equals_the_loops_at_a_few_thousand_cells():
+    n = 60
+    rows = ["#" * n] + ["#" + "." * (n - 2) + "#"] * (n - 2) + ["#" * n]
+    rows[1] = "#S" + "." * (n - 4) + "G#"
+    world = GridWorld("\n".join(rows))
+    _check_world(world)
+    assert world.choice_cells.sum() == (n - 2) ** 2       # every open cell has > 2 neighbours
+
