@@ -251,6 +251,10 @@ def _run(args: argparse.Namespace) -> int:
                           f"remote scheduler ({args.scheduler}); drop one of them")
     protocol = _load(args.protocol, args.strict).shortened(
         subjects=args.subjects, episodes_scale=args.episodes_scale, seed=args.seed)
+    if args.scheduler in (None, "local"):   # a remote cluster's memory is its workers'
+        from .memory import check_fits
+
+        check_fits(protocol, jobs=args.jobs)
     # the runner (xarray, pandas, the worker pools) only for a valid protocol: a bad one is
     # reported in half the time
     from .cohort import OutputError, WorkerDied, exit_at_next_interrupt, run_cohort
@@ -289,7 +293,11 @@ def _write_failed(command: str, err: OSError, where: Path, rerun: str) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    from .memory import available_memory, check_fits, format_bytes
+
     p = _load(args.protocol, args.strict)
+    limit = available_memory()
+    memory = check_fits(p, jobs=1, limit=limit)       # before the world is built
     phases = ", ".join(f"{ph.name} {ph.episodes}" for ph in p.phases)
     groups = ", ".join(g.name for g in p.groups)
     world = p.world()
@@ -303,6 +311,9 @@ def _validate(args: argparse.Namespace) -> int:
           f"{_n(int(world.choice_cells.sum()), 'choice-point cell')}, "
           f"{_n(len(p.movers), 'moving obstacle')}{extra}; "
           f"{_n(len(p.record), 'recorded episode')}")
+    fit = (f"; {format_bytes(limit[0])} {limit[1]}: {_n(limit[0] // memory.total, 'rat')} at "
+           "once fit (--jobs)" if limit is not None else "")
+    print(f"  memory: one rat about {memory.describe()}{fit}")
     print("\n".join(_parameter_lines(p)))
     return EXIT_OK
 

@@ -26,7 +26,7 @@ FLOORS = (
     ("hippocampus", "readers"),
     ("rat",),
     ("hcvstr", "protocol", "gym"),
-    ("task", "provenance"),
+    ("task", "provenance", "memory"),
     ("dataset",),
     ("cohort",),
     ("analysis",),

@@ -163,3 +163,121 @@ def test_an_open_maze_world_equals_the_loops_at_a_few_thousand_cells():
     _check_world(world)
     assert world.choice_cells.sum() == (n - 2) ** 2       # every open cell has > 2 neighbours
 
+
+# -- memory: the estimate before any work, and the refusal ------------------------------------
+
+def _world_bytes(world, phase_mazes):
+    arrays = [world.cell_x, world.cell_y, world.cell_of, world.succ, world.choosable,
+              world.choosable_cell, world.choice_cells, world.place_id, world.track_cells,
+              world.occ, world.layout.free]
+    arrays += [a for m in phase_mazes for a in (m.cell_of, m.choosable_cell)]
+    return sum(a.nbytes for a in arrays)
+
+
+@pytest.mark.parametrize("name", ["tmaze_reversal", "bett2012_visual_discrimination",
+                                  "huang2024_dynamic", "tolman1930_detour"])
+def test_the_memory_estimate_is_the_arrays_a_rat_and_its_world_allocate(name):
+    from hcvstr.memory import protocol_rat_memory, rat_memory
+    from hcvstr.rat import Rat
+
+    p = load_protocol(name)
+    est = protocol_rat_memory(p)            # from the protocol alone, before any world
+    world = p.world()
+    mazes = [p.phase_maze(world, i) for i, ph in enumerate(p.phases) if ph.layout is not None]
+    group = max(p.groups, key=lambda g: g.params.max_depth)
+    rat = Rat(world, group.algorithm, group.params, rng=np.random.default_rng(0))
+    steps = max(p.group_rewards(g, i).max_steps
+                for g in range(len(p.groups)) for i in range(len(p.phases)))
+    rat._allocate(steps)                    # as the run does for its longest episodes
+    assert est.states == world.n_states
+    assert est.hippocampus == sum(a.nbytes for a in rat.hippocampus.model)
+    assert est.values == (rat.Q.nbytes + rat.scale.nbytes + rat.outcome.nbytes
+                          + rat._silenced.nbytes)
+    assert est.recorder == sum(a.nbytes for a in rat._recorder)
+    assert est.world == _world_bytes(world, mazes)
+    one_goal = sum(a.nbytes for a in world.goal_arrays(p.phases[0].goals[0]))
+    assert est.goals % (2 * one_goal) == 0          # the cache and the run's table per goal
+    assert est.total == rat_memory(world.height, world.width, world.n_cells, world.n_contexts,
+                                   max_steps=steps, max_depth=group.params.max_depth,
+                                   n_goal_tables=est.goals // (2 * one_goal),
+                                   n_phase_mazes=len(mazes)).total
+
+
+def test_validate_prints_the_estimate_per_rat(mini, capsys, monkeypatch):
+    from hcvstr.cli import main
+
+    monkeypatch.delenv("HCVSTR_MEMORY_LIMIT", raising=False)
+    assert main(["validate", str(mini)]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("  memory: one rat about "))
+    assert "states × 8 actions: hippocampus" in line and "at once fit (--jobs)" in line
+
+
+def _estimate(path):
+    from hcvstr.memory import protocol_rat_memory
+
+    return protocol_rat_memory(load_protocol(path)).total
+
+
+def test_validate_refuses_a_rat_larger_than_the_memory_limit(mini, capsys, monkeypatch):
+    from hcvstr.cli import main
+
+    monkeypatch.setenv("HCVSTR_MEMORY_LIMIT", str(_estimate(mini) - 1))
+    assert main(["validate", str(mini)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"{mini}: one rat's model needs about ")
+    assert "allowed by HCVSTR_MEMORY_LIMIT" in lines[0] and "smaller maze" in lines[0]
+
+
+def test_run_refuses_jobs_whose_rats_exceed_the_limit_and_writes_nothing(tmp_path, mini, capsys,
+                                                                       monkeypatch):
+    from hcvstr.cli import main
+    from hcvstr.memory import format_bytes
+
+    one = _estimate(mini)
+    monkeypatch.setenv("HCVSTR_MEMORY_LIMIT", str(int(1.5 * one)))  # one rat fits, two do not
+    out = tmp_path / "out.nc"
+    assert main(["run", str(mini), "-o", str(out), "--jobs", "2", "--quiet"]) == 2
+    std, err = capsys.readouterr()
+    assert std == "" and len(err.splitlines()) == 1
+    assert f"2 rats at once (--jobs 2) need {format_bytes(2 * one)}" in err
+    assert f"more than the {format_bytes(int(1.5 * one))} of memory allowed by" in err
+    assert "--jobs 1" in err
+    assert not out.exists() and not (tmp_path / "out.nc.parts").exists()
+
+
+def test_check_fits_counts_at_most_one_rat_per_subject(mini):
+    from hcvstr.memory import check_fits, protocol_rat_memory
+
+    p = load_protocol(mini)                     # 2 groups × 2 subjects
+    one = protocol_rat_memory(p).total
+    check_fits(p, jobs=8, limit=(p.n_subjects * one, "fake"))          # 4 at once fit
+    with pytest.raises(ConfigError, match="4 rats at once"):
+        check_fits(p, jobs=8, limit=(p.n_subjects * one - 1, "fake"))
+    with pytest.raises(ConfigError, match="of memory fake;"):
+        check_fits(p, jobs=1, limit=(one - 1, "fake"))
+
+
+def test_available_memory_is_the_smallest_known_limit(tmp_path, monkeypatch):
+    from hcvstr.memory import available_memory
+
+    meminfo = tmp_path / "meminfo"
+    meminfo.write_text("MemTotal: 8000000 kB\nMemAvailable:    4000000 kB\n")
+    group = tmp_path / "cgroup"
+    group.mkdir()
+    monkeypatch.delenv("HCVSTR_MEMORY_LIMIT", raising=False)
+    assert available_memory(meminfo=meminfo, cgroup=group) == (4000000 * 1024,
+                                                              "available (MemAvailable)")
+    (group / "memory.max").write_text("3000000000\n")
+    (group / "memory.current").write_text("1000000000\n")
+    assert available_memory(meminfo=meminfo, cgroup=group) == (
+        2000000000, "left to this cgroup (memory.max)")
+    monkeypatch.setenv("HCVSTR_MEMORY_LIMIT", "1.5G")
+    assert available_memory(meminfo=meminfo, cgroup=group) == (
+        int(1.5 * 2**30), "allowed by HCVSTR_MEMORY_LIMIT")
+    monkeypatch.setenv("HCVSTR_MEMORY_LIMIT", "lots")
+    with pytest.raises(ConfigError, match="HCVSTR_MEMORY_LIMIT: expected a size"):
+        available_memory(meminfo=meminfo, cgroup=group)
