@@ -11,10 +11,12 @@ In order, each a fresh process of this checkout (and of ``--compare``'s, interle
 1. **simulation**: :mod:`bench_agents` — env-steps per CPU-second of every preset (the three
    model-free presets also against the minimal reference implementation), the memory of a
    100 × 100 maze × 40 rats, and a cohort's speed-up on a 2-worker Dask ``LocalCluster``;
-2. **run**: ``hcvstr run bett2012_spatial_reversal --jobs 2`` (a shipped protocol, timed; then
+2. **worlds**: :mod:`bench_worlds` — ``hcvstr validate`` of open 300², 1000², 3000² mazes
+   (wall time, peak memory; target: 1000² under 5 s);
+3. **run**: ``hcvstr run bett2012_spatial_reversal --jobs 2`` (a shipped protocol, timed; then
    ``--compare``'s), whose dataset the next step reads;
-3. **analyze**: ``hcvstr analyze`` of that dataset (:mod:`bench_analysis`), 3 repeats;
-4. **reproduce**: ``hcvstr reproduce huang2024 --jobs 2`` and ``hcvstr reproduce all --jobs 2``
+4. **analyze**: ``hcvstr analyze`` of that dataset (:mod:`bench_analysis`), 3 repeats;
+5. **reproduce**: ``hcvstr reproduce huang2024 --jobs 2`` and ``hcvstr reproduce all --jobs 2``
    (:mod:`bench_analysis`), one repeat each.
 
 Wall and CPU times are printed for each; CPU time is what to compare on a shared machine. The
@@ -34,7 +36,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-PARTS = ("simulation", "run", "analyze", "reproduce")
+PARTS = ("simulation", "worlds", "run", "analyze", "reproduce")
 
 
 def _section(title: str) -> None:
@@ -62,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
         if "simulation" not in args.skip:
             _section("simulation: steps/s per preset, memory, Dask scale-out (bench_agents.py)")
             _python("bench_agents.py", "--rounds", str(args.rounds), *other)
+        if "worlds" not in args.skip:
+            _section("worlds: hcvstr validate of open N x N mazes (bench_worlds.py)")
+            _python("bench_worlds.py", "--timeout", "120", *other)
         nc = Path(tmp) / "bett2012_spatial_reversal.nc"
         if "run" not in args.skip or "analyze" not in args.skip:
             _section("run: hcvstr run bett2012_spatial_reversal --jobs 2")
