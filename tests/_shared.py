@@ -57,3 +57,23 @@ def run_hcvstr(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
     """Run the command line in a subprocess (``python -m hcvstr``, as the entry point does)."""
     return subprocess.run([sys.executable, "-m", "hcvstr", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
+
+
+#: Where the slow checks started in the background before the xdist workers write their
+#: results (``tests/conftest.py``): a directory, one subdirectory per check.
+BACKGROUND_ENV = "HCVSTR_TEST_BACKGROUND"
+
+
+def bounds_matrix_command(cache: Path) -> tuple[list[str], dict]:
+    """The bounds-checked matrix (``tests/_bounds_matrix.py``): its command and environment.
+
+    ``NUMBA_OPT=0``: an index is checked whatever LLVM's optimisation level (at 0 none of the
+    checks can be optimised away), and the matrix takes 77 s of CPU instead of 92. A cache of
+    its own: bounds-checked machine code must never land in the normal cache.
+    """
+    import os
+
+    env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(cache),
+           "NUMBA_OPT": "0",
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return [sys.executable, str(ROOT / "tests" / "_bounds_matrix.py")], env

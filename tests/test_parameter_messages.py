@@ -218,7 +218,9 @@ def test_validate_marks_a_groups_preset_defaults(capsys):
 
 def test_validate_shows_each_groups_parameters_away_from_the_defaults(capsys):
     assert main(["validate", "tolman1930_detour"]) == 0
-    assert capsys.readouterr().out.splitlines()[1:] == [
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("  memory: one rat about ")      # the memory estimate
+    assert lines[2:] == [
         "  parameters that differ from the defaults (hcvstr params PRESET lists them all):",
         '    sham (vte-dyna-q): plan_cadence = "per-step", model_memory = 4',
         '    lesion (vte-dyna-q): plan_cadence = "per-step", model_memory = 4']

@@ -111,14 +111,15 @@ def test_the_environment_variable_chooses_the_standard_pipeline_quietly():
 
 
 #: Both compiled loops: dyna-q runs the habit loop, vte-dyna-q the general one.
-TWO_LOOPS = MINI.replace('[[groups]]\nname = "lesion"\nlesion = { hippocampus = 1.0 }',
-                         '[[groups]]\nname = "dyna"\nagent = { algorithm = "dyna-q" }')
+#: The general loop only (every wiring): the sweeping rat of the tiny protocol, its lesioned
+#: group (which runs the habit loop) left out.
+GENERAL_LOOP = MINI.replace('[[groups]]\nname = "lesion"\nlesion = { hippocampus = 1.0 }\n', '')
 
 RUN = """
 import numpy as np
 from hcvstr.cohort import run_protocol
 from hcvstr.protocol import parse_protocol
-ds = run_protocol(parse_protocol({text!r}, source="two-loops.toml"))
+ds = run_protocol(parse_protocol({text!r}, source="general-loop.toml"))
 np.savez({out!r}, **{{name: ds[name].values for name in ds.data_vars
                      if ds[name].dtype.kind in "biuf"}})
 result = sorted(ds.data_vars)
@@ -127,23 +128,27 @@ result = sorted(ds.data_vars)
 
 @pytest.mark.slow
 def test_the_standard_pipeline_gives_the_same_bits(tmp_path):
-    """Both loops compiled by numba's standard pipeline (in their own cache) against this
+    """The general loop compiled by numba's standard pipeline (in its own cache) against this
     process's (the pass): every numeric variable equal, NaN where NaN.
 
     The standard pipeline is chosen by the environment variable: it is the pipeline a fallback
-    compiles with (the tests above show that a failing pass or changed internals end there),
-    and a planted failure here would type each loop twice for nothing (about half a minute of
-    CPU each).
+    compiles with (the tests above show that a failing pass or changed internals end there;
+    a planted failure here would type the loop twice for nothing). The general loop is the
+    one with every wiring; the habit loop is the same source specialised at compile time
+    (the bounds-checked matrix compiles both). Compiled at ``NUMBA_OPT=0``: without fastmath
+    LLVM's optimisation level changes no result, so the comparison shows that too, at about
+    half the compilation's CPU.
     """
     from hcvstr.cohort import run_protocol
     from hcvstr.protocol import parse_protocol
 
-    assert "dyna-q" in TWO_LOOPS
+    assert "lesion" not in GENERAL_LOOP and 'algorithm = "vte-dyna-q"' in GENERAL_LOOP
     out = tmp_path / "standard.npz"
-    got = _run("", RUN.format(text=TWO_LOOPS, out=str(out)), timeout=1200,
-               env={"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "HCVSTR_STANDARD_PIPELINE": "1"})
+    got = _run("", RUN.format(text=GENERAL_LOOP, out=str(out)), timeout=1200,
+               env={"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "HCVSTR_STANDARD_PIPELINE": "1",
+                    "NUMBA_OPT": "0"})
     assert got["pipeline"] == "numba.core.compiler.Compiler" and not got["propagates"]
-    mine = run_protocol(parse_protocol(TWO_LOOPS, source="two-loops.toml"))
+    mine = run_protocol(parse_protocol(GENERAL_LOOP, source="general-loop.toml"))
     with np.load(out) as standard:
         assert sorted(standard.files) and set(standard.files) <= set(got["result"])
         for name in standard.files:

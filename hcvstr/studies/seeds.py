@@ -188,7 +188,7 @@ def score_dataset(stem: str, nc: str | Path) -> pd.DataFrame:
         ``criterion``.
     """
     from hcvstr.analysis.data import open_result
-    from hcvstr.analysis.findings import scorecard
+    from hcvstr.analysis.findings import counted, scorecard
     from hcvstr.analysis.measures import trial_table
 
     from .huang2024 import Tables, extra_checks
@@ -201,9 +201,12 @@ def score_dataset(stem: str, nc: str | Path) -> pd.DataFrame:
         tables.add(stem, ds, t)
     finally:
         ds.close()
-    parts = [card]
+    # the claims only: a control (an ablation, the model as printed) says what carries a claim,
+    # and is not a row that must hold across seeds
+    parts = [counted(card)]
     if tables.trials:
-        parts.append(extra_checks(tables.trials, tables.criterion).assign(source="extra check"))
+        extra = extra_checks(tables.trials, tables.criterion)
+        parts.append(counted(extra).assign(source="extra check"))
     out = pd.concat(parts, ignore_index=True)
     out["verdict"] = out["reproduced"].map(VERDICTS).fillna(out["reproduced"])
     if stem == _REVERSAL:
