@@ -500,9 +500,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError(f"--jobs: expected an integer >= 1, got {args.jobs}")
         if args.render_only:
             return _render_only(args.output)
+        protocols, seeds = _words(args.protocols), _seeds(args.seeds)
+        plan(protocols, seeds, args.output)     # bad input: one line before the runner loads
         from .runner import QUICK_SCALE, QUICK_SUBJECTS
 
-        run_seeds(_words(args.protocols), _seeds(args.seeds), args.output,
+        run_seeds(protocols, seeds, args.output,
                   datasets=args.datasets, jobs=args.jobs,
                   subjects=QUICK_SUBJECTS if args.quick else None,
                   episodes_scale=QUICK_SCALE if args.quick else None, force=args.force,
