@@ -428,9 +428,15 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
     order = [i for c in claims.index
              for i in [c, *card.index[(role != "claim") & (role != "") & (of == card.at[c, "id"])]]]
     order += [i for i in card.index if i not in order]        # a control whose claim is absent
+    notes: dict[str, int] = {}           # each explanation once, numbered in order of use
     for i in order:
         row = card.loc[i]
-        obs = _observed(row) if row.reproduced != "not tested" else row.note
+        if row.reproduced != "not tested":
+            obs, why = _observed(row)
+        else:
+            obs, why = stats.NOT_ESTIMABLE, str(row.note) if str(row.note) else ""
+        if why:
+            obs += f" (note {notes.setdefault(why, len(notes) + 1)})"
         p = _p(float(row.p_adjusted))[2:] if row.reproduced != "not tested" else "–"
         if role[i] in ("", "claim"):
             name, verdict = row.id, f"**{row.reproduced}**"
@@ -438,19 +444,31 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
             name, verdict = f"↳ {row.id}", f"{row.reproduced}: *{row.reading}*"
         cells = (name, row.contrast, row.expected, obs, p, verdict)
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    if notes:
+        lines += ["", "Notes:", ""] + [f"{n}. {_cell(why)}" for why, n in notes.items()]
     return lines + [""]
 
 
-def _observed(row) -> str:
-    """A scorecard row's estimate [CI] with its caveat; "not estimable: …" instead of NaN."""
+def _observed(row) -> tuple[str, str]:
+    """A scorecard row's estimate [CI] with a short mark of its caveat, and the caveat in full.
+
+    ``("0.48 [0.287, 0.673], refit: cluster-robust OLS", "mixed model degenerate: …")``; a
+    row without an estimate is ``"not estimable"``. The table shows the mark, the caveat goes
+    to a numbered note under it, so that a cell stays short and each explanation is written
+    once.
+    """
     est, lo, hi = (float(getattr(row, k)) for k in ("estimate", "ci_low", "ci_high"))
     caveat = stats.caveats(row.note)
     if not np.isfinite(est):
-        return caveat or (str(row.note) if str(row.note) else stats.NOT_ESTIMABLE)
+        return stats.NOT_ESTIMABLE, caveat or str(row.note) or ""
     text = _fmt(est)
     if np.isfinite(lo) and np.isfinite(hi):
         text += f" [{_fmt(lo)}, {_fmt(hi)}]"
-    return f"{text} — {caveat}" if caveat else text
+    if not caveat:
+        return text, ""
+    mark = ("refit: cluster-robust OLS" if "refitted as OLS" in caveat
+            else caveat.split(":")[0].split(";")[0].strip()[:40])
+    return f"{text}, {mark}", caveat
 
 
 def _warnings_md(found: list[Anomaly]) -> list[str]:

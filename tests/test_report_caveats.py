@@ -25,10 +25,31 @@ def test_a_refitted_mixed_model_says_so_in_its_summary_and_title():
 def test_an_unestimable_row_reads_not_estimable_not_nan():
     row = SimpleNamespace(estimate=np.nan, ci_low=np.nan, ci_high=np.nan,
                           note="not estimable: quasi-complete separation (sham: every trial 1)")
-    assert report._observed(row).startswith("not estimable: quasi-complete separation")
+    text, why = report._observed(row)
+    assert text == "not estimable" and why.startswith("not estimable: quasi-complete separation")
     ok = SimpleNamespace(estimate=1.5, ci_low=1.0, ci_high=2.0,
                          note="GEE; no variance: every rat the same")
-    assert report._observed(ok) == "1.5 [1, 2] — no variance: every rat the same"
+    assert report._observed(ok) == ("1.5 [1, 2], no variance", "no variance: every rat the same")
+    refit = SimpleNamespace(estimate=0.48, ci_low=0.287, ci_high=0.673,
+                            note="REML; mixed model degenerate: variance at 0; refitted as OLS")
+    assert report._observed(refit)[0] == "0.48 [0.287, 0.673], refit: cluster-robust OLS"
+
+
+def test_the_findings_table_keeps_each_cell_short_and_explains_each_caveat_once():
+    """Cells of at most 80 characters: a caveat is a short mark and a numbered note under the
+    table, one note per distinct explanation (two rows with the same one share it)."""
+    why = "not estimable: quasi-complete separation (every trial correct); " + "x" * 120
+    card = pd.DataFrame({
+        "id": ["a", "b", "c"], "contrast": ["sham − lesion"] * 3, "expected": ["< 0"] * 3,
+        "estimate": [np.nan, np.nan, 0.5], "ci_low": [np.nan, np.nan, 0.1],
+        "ci_high": [np.nan, np.nan, 0.9], "p_adjusted": [np.nan, np.nan, 0.01],
+        "reproduced": ["not tested", "not tested", "yes"], "note": [why, why, "REML"]})
+    lines = report._findings_md(card)
+    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| finding")]
+    cells = [c.strip() for ln in rows for c in ln.strip("|").split("|")]
+    assert max(len(c) for c in cells) <= 80
+    assert sum("(note 1)" in ln for ln in rows) == 2 and "(note 2)" not in "".join(lines)
+    assert lines.count(f"1. {why}") == 1
 
 
 def test_the_doc_tables_name_the_refit():
