@@ -461,7 +461,8 @@ def _observed(row) -> tuple[str, str]:
     caveat = stats.caveats(row.note)
     if not np.isfinite(est):
         return stats.NOT_ESTIMABLE, caveat or str(row.note) or ""
-    text = _fmt(est)
+    # the scale of the estimate where it is not the measure's own: a logistic GEE's log odds ratio
+    text = ("log OR " if getattr(row, "test", "") == "gee_logit" else "") + _fmt(est)
     if np.isfinite(lo) and np.isfinite(hi):
         text += f" [{_fmt(lo)}, {_fmt(hi)}]"
     if not caveat:

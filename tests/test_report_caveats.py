@@ -33,6 +33,8 @@ def test_an_unestimable_row_reads_not_estimable_not_nan():
     refit = SimpleNamespace(estimate=0.48, ci_low=0.287, ci_high=0.673,
                             note="REML; mixed model degenerate: variance at 0; refitted as OLS")
     assert report._observed(refit)[0] == "0.48 [0.287, 0.673], refit: cluster-robust OLS"
+    gee = SimpleNamespace(estimate=2.39, ci_low=2.23, ci_high=2.56, note="GEE", test="gee_logit")
+    assert report._observed(gee) == ("log OR 2.39 [2.23, 2.56]", "")
 
 
 def test_the_findings_table_keeps_each_cell_short_and_explains_each_caveat_once():
