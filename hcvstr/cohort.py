@@ -674,15 +674,18 @@ def _dask_client(scheduler: str, jobs: int):
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)
-        with cluster, Client(cluster) as client:
+        with cluster, Client(cluster, set_as_default=False) as client:
             try:
                 yield client
             except BaseException:      # closing the cluster takes seconds: a second Ctrl-C
                 exit_at_next_interrupt()   # leaves at once (its workers follow their parent)
                 raise
         return
+    # set_as_default=False: the subjects go to this client by name, and a default client is
+    # process-wide state — a Client that fails to connect would otherwise leave dask (and so
+    # xarray's next netCDF write in this process) pointed at a scheduler that is not there
     try:
-        client = Client(scheduler, timeout="10s")
+        client = Client(scheduler, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as err:
         reason = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "

@@ -160,3 +160,16 @@ def test_run_key_changes_with_what_the_run_computes(protocol):
     assert run_key(protocol) != run_key(protocol.shortened(seed=8))
     assert run_key(protocol) != run_key(protocol.shortened(subjects=3))
     assert run_key(protocol) != run_key(protocol.shortened(episodes_scale=0.5))
+
+
+def test_a_scheduler_that_cannot_be_reached_leaves_no_default_client_behind(tmp_path, protocol):
+    """A failed Dask client used to stay dask's default scheduler for the whole process, so the
+    next run's netCDF write (xarray asks dask for its lock) failed on the missing scheduler."""
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("dask.distributed")
+    with pytest.raises(ConfigError, match="cannot reach a Dask scheduler"):
+        run_cohort(protocol, tmp_path / "remote.nc", scheduler="not an address",
+                   progress=False)
+    assert dask.config.get("scheduler", None) != "dask.distributed"
+    out = run_cohort(protocol, tmp_path / "after.nc", progress=False)
+    assert out.is_file()
