@@ -59,6 +59,23 @@ def run_hcvstr(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout)
 
 
+def run_main(main, args, capsys) -> subprocess.CompletedProcess:
+    """Run a command line's ``main(argv)`` in this process, as the entry point would.
+
+    The same result as :func:`run_hcvstr` (exit status, stdout, stderr) in a tenth of the
+    time: no interpreter to start and no packages to import again. For checks of what a
+    command says and writes; a crash, an import's side effects or the entry point itself need
+    the subprocess. argparse's ``SystemExit`` becomes the exit status, as in the shell.
+    """
+    capsys.readouterr()                                  # what came before is not ours
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else 1
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(list(map(str, args)), code, out, err)
+
+
 #: Where the slow checks started in the background before the xdist workers write their
 #: results (``tests/conftest.py``): a directory, one subdirectory per check.
 BACKGROUND_ENV = "HCVSTR_TEST_BACKGROUND"

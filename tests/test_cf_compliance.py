@@ -41,6 +41,7 @@ def detour_file(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_shipped_dataset_passes_the_cf_checker(detour_file):
     checker = _checker()
     assert CONVENTIONS.startswith("CF-")

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 import xarray as xr
-from _shared import run_hcvstr
+from _shared import run_hcvstr, run_main
 
 from hcvstr.cli import main
 from hcvstr.protocol import shipped_protocols
@@ -42,10 +42,10 @@ def test_run_validate_info_exit_0(tmp_path, mini):
         "jobs-with-remote-scheduler", "scheduler-not-an-address", "run-no-protocol",
         "unknown-command", "info-missing",
         "info-not-netcdf", "analyze-missing"])
-def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, mini, bad, args):
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, mini, bad, args, capsys):
     out = tmp_path / "out.nc"
     args = [a.format(bad=bad, mini=mini, out=out, tmp=tmp_path) for a in args]
-    r = hcvstr(*args)
+    r = run_main(main, args, capsys)
     assert r.returncode == 2, r.stderr
     assert r.stdout == ""
     assert "Traceback" not in r.stderr
@@ -53,6 +53,16 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, mini, bad,
     assert len(lines) <= 2 and lines[-1]              # argparse adds its usage line
     assert not out.exists() and not (tmp_path / "out.nc.parts").exists()
     assert not (tmp_path / "report").exists()
+
+
+@pytest.mark.parametrize("args", [["validate", "{bad}"], ["frobnicate"]])
+def test_the_entry_point_exits_2_with_one_line(tmp_path, bad, args):
+    """The real ``python -m hcvstr``: what the in-process checks above cannot see (the exit
+    status the shell gets, no traceback at interpreter exit)."""
+    r = hcvstr(*[a.format(bad=bad) for a in args], cwd=tmp_path)
+    assert (r.returncode, r.stdout) == (2, "")
+    assert "Traceback" not in r.stderr and 1 <= len(r.stderr.strip().splitlines()) <= 2
+    assert list(tmp_path.iterdir()) == [bad]
 
 
 def test_bad_protocol_message_is_the_validators(bad, capsys):

@@ -252,6 +252,7 @@ def test_the_rat_bumps_into_the_block_then_the_short_way_is_closed(detour, detou
     assert bumps > 0, "no rat tried the blocked corridor"
 
 
+@pytest.mark.slow
 def test_serial_and_jobs_runs_of_a_phase_layout_protocol_are_identical(tmp_path, detour):
     serial = read(run_cohort(detour, tmp_path / "serial.nc", progress=False))
     jobs = read(run_cohort(detour, tmp_path / "jobs.nc", jobs=2, progress=False))

@@ -5,10 +5,11 @@ import re
 
 import pandas as pd
 import pytest
-from _shared import DOCS, ROOT, run_hcvstr
+from _shared import DOCS, ROOT, run_hcvstr, run_main
 from hcvstr.analysis.findings import load_findings, scorecard
 from hcvstr.analysis.synthetic import make_dataset
 
+from hcvstr.cli import main as cli_main
 from hcvstr.studies.reproduction_tables import (
     DEFAULT_DOC,
     DEFAULT_REPRODUCTION,
@@ -138,10 +139,11 @@ def test_quiet_prints_the_summary_only(tmp_path):
     ["reproduce", "all", "--quick", "--frobnicate"],
     ["reproduce", "all", "--quick", "-o", "{file}"],
 ], ids=["unknown-paper", "no-paper", "jobs-0", "unknown-option", "output-is-a-file"])
-def test_bad_arguments_exit_2_with_one_line(args, tmp_path):
+def test_bad_arguments_exit_2_with_one_line(args, tmp_path, monkeypatch, capsys):
     f = tmp_path / "file.txt"
     f.write_text("x")
-    r = hcvstr(*[a.format(file=f) for a in args], cwd=tmp_path, timeout=120)
+    monkeypatch.chdir(tmp_path)
+    r = run_main(cli_main, [a.format(file=f) for a in args], capsys)
     assert (r.returncode, r.stdout) == (2, "")
     assert r.stderr.count("\n") == 1, r.stderr
     assert list(tmp_path.iterdir()) == [f]                     # nothing written

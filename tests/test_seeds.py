@@ -1,13 +1,11 @@
 """The verdict-per-seed study: criteria by hand, the table, a short run end to end, bad input."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
-from _shared import ROOT
+from _shared import ROOT, run_main
 
 from hcvstr import ConfigError
 from hcvstr.studies.seeds import (
@@ -169,9 +167,8 @@ def test_existing_dataset_is_an_error_unless_reused(short_run):
     (["--protocols", "tmaze_reversal", "--jobs", "x"], "--jobs"),
     (["--render-only"], "seeds.csv: no such file"),
 ])
-def test_bad_arguments_are_one_line_and_exit_2(tmp_path, argv, words):
-    r = subprocess.run([sys.executable, "-m", "hcvstr.studies.seeds", *argv, "-o", tmp_path],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+def test_bad_arguments_are_one_line_and_exit_2(tmp_path, argv, words, capsys):
+    r = run_main(main, [*argv, "-o", tmp_path], capsys)
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr
     assert "Traceback" not in r.stderr and not list(tmp_path.iterdir())

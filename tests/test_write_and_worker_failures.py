@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import xarray as xr
 
 from hcvstr import cohort, dataset
@@ -125,6 +126,7 @@ def _killed_in_subject_1(protocol, subject):
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_by_a_signal_is_one_line_naming_the_subject(tmp_path, mini, capfd,
                                                                     monkeypatch):
     out = tmp_path / "mini.nc"
