@@ -4,7 +4,8 @@ Every function takes an optional ``ax`` (and ``fig``) and returns ``(fig, ax)``;
 figures take and return a pair of axes. Figures are built on :class:`matplotlib.figure.Figure`
 directly, never through ``pyplot``, so they render without a display (the Agg canvas) and leave
 no global state behind. :data:`PRINT_STYLE` is the shared style (8 pt sans-serif, no top/right
-spines, TrueType fonts in PDF, colour-blind palette); :func:`save_figure` writes PNG and PDF.
+spines, TrueType fonts in PDF, the Okabe–Ito colour-blind-safe palette); :func:`save_figure`
+writes PNG and PDF.
 
 A function whose data are missing raises :class:`~hcvstr.analysis.data.MissingData` naming what to
 add to the protocol.
@@ -12,8 +13,13 @@ add to the protocol.
 What a journal asks of them, everywhere: bands and error bars are **bootstrap percentile
 intervals of the mean over rats** (a mean of values in a range stays in that range, so a band of
 proportions stays in [0, 1] and one of path lengths or counts above 0); legends sit outside the
-data area; accuracy plots carry the chance line (1 / number of choices of each trial); serial
-reversals mark every rat's own goal switches (a rug of thin ticks, one row per rat); the x axis
+data area, under a one-column figure this module makes (beside the axes of a figure passed in),
+and name every line drawn; colours come from :data:`OKABE_ITO` (8 colour-blind-safe colours, none
+repeated within a figure of up to 8 groups or sweep branches); a bar of height 0 carries a "0"
+and a bar without data "n/a", so that neither looks missing; accuracy plots carry the chance
+line (1 / number of choices of each trial); serial reversals mark every rat's own goal switches
+in a rug of thin ticks, one row per rat, in an axes of its own under the data axes (never inside
+the data's range; :func:`switch_marks` says what a curve figure marks, for its caption); the x axis
 counts **trials** on choice tasks (rat tasks: at least two places to choose from) and
 **episodes** in single-goal navigation mazes (:func:`time_unit`); rats are named ``"<group>
 <index in group>"`` in every figure (:func:`rat_name`); multi-panel figures get panel letters
@@ -97,6 +103,18 @@ SINGLE = (3.4, 2.4)
 DOUBLE = (7.0, 2.8)
 #: Single-plot figure with its legend outside, on the right (inches).
 SINGLE_WIDE = (4.6, 2.4)
+#: A one-column curve figure, its legend under the axes (inches).
+CURVE = (SINGLE[0], 2.7)
+
+#: Okabe & Ito's colour-blind-safe qualitative palette (Okabe & Ito 2008; Wong 2011, Nat.
+#: Methods 8:441): blue, orange, bluish green, vermillion, reddish purple, sky blue, yellow,
+#: black. Groups take them in order; sweep branches by first action (:data:`BRANCH_COLOURS`).
+OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442",
+             "#000000")
+#: The colour of a sweep branch by its first action (``hcvstr.ACTIONS`` order N, NE, E, SE, S,
+#: SW, W, NW): the 8 Okabe–Ito colours, each once; the paler yellow and sky blue on diagonals.
+BRANCH_COLOURS = ("#0072B2", "#56B4E9", "#009E73", "#F0E442", "#D55E00", "#E69F00", "#CC79A7",
+                  "#000000")
 
 #: Axis labels of trial-table columns.
 LABELS = {
@@ -153,8 +171,35 @@ def style_axes(ax: Axes) -> Axes:
 def _legend(ax: Axes, **kw):
     """A legend outside the data area (right of the axes), in the print style."""
     kw = {**_OUTSIDE, "fontsize": PRINT_STYLE["legend.fontsize"],
-          "frameon": PRINT_STYLE["legend.frameon"], **kw}
+          "frameon": PRINT_STYLE["legend.frameon"],
+          "title_fontsize": PRINT_STYLE["legend.fontsize"], **kw}
     return ax.legend(**kw)
+
+
+#: Characters of 7 pt legend text that fit across a one-column figure (3.4 in), handles and
+#: column gaps counted as 6 characters an entry.
+_BELOW_CHARS = 58
+
+
+def _legend_below(fig: Figure, ax: Axes, *, made: bool, handles=None, labels=None, **kw):
+    """The legend under the figure (a one-column figure this module made), else beside ``ax``.
+
+    Under: ``fig.legend(loc="outside lower center")`` in as many columns as fit across
+    :data:`SINGLE` (constrained layout keeps it clear of the axes and their x label). A figure
+    or axes the caller passed in keeps the legend beside the axes (:func:`_legend`), so that it
+    never covers the caller's other panels.
+    """
+    if handles is None:
+        handles, labels = ax.get_legend_handles_labels()
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    if not made or not isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
+        return _legend(ax, handles=handles, labels=labels, **kw)
+    width = max((len(str(lab)) for lab in labels), default=1) + 6
+    ncols = max(1, min(len(labels), _BELOW_CHARS // width))
+    kw = {"fontsize": PRINT_STYLE["legend.fontsize"], "frameon": PRINT_STYLE["legend.frameon"],
+          "title_fontsize": PRINT_STYLE["legend.fontsize"], **kw}
+    return fig.legend(handles, labels, loc="outside lower center", ncols=ncols, **kw)
 
 
 def panel_letters(axes: Sequence[Axes], *, start: str = "a") -> list:
@@ -251,9 +296,17 @@ def _first_seen(values) -> list:
 
 
 def palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
-    """One colour-blind-safe colour per name, in order."""
+    """One colour per name, in order of first appearance, none repeated.
+
+    Up to 8 names: :data:`OKABE_ITO` in order (colour-blind safe). More names than that cannot
+    all be told apart by colour alone; they get evenly spaced hues (``husl``), still distinct.
+    """
     names = _first_seen(names)
-    return dict(zip(names, sns.color_palette("colorblind", max(len(names), 3)), strict=False))
+    if len(names) <= len(OKABE_ITO):
+        colours = [mpl.colors.to_rgb(c) for c in OKABE_ITO]
+    else:
+        colours = sns.color_palette("husl", len(names))
+    return dict(zip(names, colours, strict=False))
 
 
 def _new(ax, fig, figsize, ncols: int = 1):
@@ -445,43 +498,80 @@ def _phases_and_switches(ax: Axes, trials: pd.DataFrame, *, names: bool = True) 
             ax.text((r["min"] + r["max"]) / 2, 1.0, str(name), transform=ax.get_xaxis_transform(),
                     ha="center", va="bottom", fontsize=6.5, color="0.35")
     if "block" in trials:
-        for e in goal_switch_episodes(trials):
-            ax.axvline(e - 0.5, color="0.3", ls="--", lw=0.7, zorder=1)
+        for i, e in enumerate(goal_switch_episodes(trials)):
+            ax.axvline(e - 0.5, color="0.3", ls="--", lw=0.7, zorder=1, gid="switch",
+                       label="goal switch" if i == 0 else "_goal switch")
 
 
-#: Share of the axes' height kept free at the bottom for the rug of per-rat switches.
-RUG = 0.12
+#: Height of the switch rug's own axes (fraction of the data axes' height): per rat row, at
+#: least and at most; and the gap between it and the data axes above it.
+RUG_ROW, RUG_MIN, RUG_MAX, RUG_GAP = 0.018, 0.08, 0.22, 0.03
 
 
-def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
-                by: str = "group") -> None:
-    """Each rat's own goal switches as thin ticks, one row per rat, in a strip at the bottom.
-
-    Drawn after the data: the y range is extended so that the strip (:data:`RUG` of the axes)
-    lies below every data point. Switches shared by most rats (dashed lines) are left out.
-    """
+def _own_switches(trials: pd.DataFrame) -> pd.DataFrame:
+    """The trials that start a new block for their rat, except switches most rats share."""
     if "block" not in trials:
-        return
+        return trials.iloc[:0]
     shared = goal_switch_episodes(trials)
     df = trials.sort_values(["subject", "episode"])
     changed = (df["block"] != df.groupby("subject")["block"].shift()) & (df["block"] > 0)
-    own = df[changed & ~df["episode"].isin(shared)]
+    return df[changed & ~df["episode"].isin(shared)]
+
+
+def switch_marks(trials: pd.DataFrame) -> tuple[bool, bool]:
+    """What a curve figure of ``trials`` marks: ``(dashed lines, rug)``.
+
+    Dashed vertical lines at the goal switches that at least half of the rats share
+    (:func:`~hcvstr.analysis.measures.goal_switch_episodes`); a rug of each rat's own switches
+    (serial reversals, where every rat switches when it meets the criterion) under the data
+    axes. For captions that say exactly what is drawn.
+    """
+    if "block" not in trials:
+        return False, False
+    return bool(goal_switch_episodes(trials)), not _own_switches(trials).empty
+
+
+def _switch_rug(ax: Axes, trials: pd.DataFrame, *, colours: dict | None = None,
+                by: str = "group") -> Axes | None:
+    """Each rat's own goal switches as thin ticks, one row per rat, in an axes of its own.
+
+    The rug axes (gid ``"switch-rug"``, in ``ax.child_axes``) lies under ``ax``, shares its x
+    axis and carries its tick labels and x label, so that no tick is drawn inside the data's
+    y range. Switches shared by most rats (dashed lines in ``ax``) are left out. Returns the
+    rug axes, or None when no rat has a switch of its own.
+    """
+    own = _own_switches(trials)
     if own.empty:
-        return
+        return None
     order = {g: i for i, g in enumerate(_first_seen(trials[by]))}
-    group_of = df.groupby("subject", sort=False)[by].first()
+    group_of = trials.groupby("subject", sort=False)[by].first()
     rats = sorted(group_of.index, key=lambda r: (order[group_of[r]], r))
     row = {r: i for i, r in enumerate(rats)}
-    lo, hi = ax.get_ylim()
-    ax.set_ylim(lo - RUG / (1 - RUG) * (hi - lo), hi)
-    h = (RUG - 0.01) / max(len(rats), 1)
+    h = min(RUG_MAX, max(RUG_MIN, RUG_ROW * len(rats)))
+    xlim = ax.get_xlim()                  # the data's range: the rug's ticks add no margin
+    rug = ax.inset_axes([0.0, -RUG_GAP - h, 1.0, h], sharex=ax)
+    rug.set_gid("switch-rug")
     colours = colours or {}
     # every rat's ticks in one collection (one vlines call per rat cost 6 ms each)
     k = own["subject"].map(row).to_numpy(float)
-    ax.vlines(own["episode"].to_numpy() - 0.5, 0.005 + k * h, 0.005 + (k + 0.8) * h,
-              colors=[colours.get(g, "0.3") for g in own[by]], lw=0.6,
-              transform=ax.get_xaxis_transform(), zorder=1.5, gid="switch-rug",
-              label="goal switch (one row per rat)")
+    rug.vlines(own["episode"].to_numpy() - 0.5, k + 0.1, k + 0.9,
+               colors=[colours.get(g, "0.3") for g in own[by]], lw=0.6, gid="switch-rug",
+               label="goal switch (one row per rat)")
+    rug.set_ylim(len(rats), 0)            # the first rat on top, as in the legend's order
+    ax.set_xlim(xlim)
+    rug.set_yticks([])
+    for side in ("top", "right", "left"):
+        rug.spines[side].set_visible(False)
+    rug.set_ylabel("goal\nswitches", rotation=0, ha="right", va="center",
+                   fontsize=PRINT_STYLE["legend.fontsize"] - 0.5, labelpad=2)
+    # the rug carries the x axis: its tick labels and label under the rug, not between
+    rug.set_xlabel(ax.get_xlabel())
+    ax.set_xlabel("")
+    ax.tick_params(axis="x", labelbottom=False)
+    style_axes(rug)
+    rug.spines["left"].set_visible(False)
+    rug.yaxis.label.set_fontsize(PRINT_STYLE["legend.fontsize"] - 0.5)
+    return rug
 
 
 def _curve(ax: Axes, trials: pd.DataFrame, measure: str, by: str, window: int,
@@ -558,8 +648,9 @@ def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: s
     -------
     (Figure, Axes)
     """
+    made = ax is None
     with print_style():
-        fig, ax = _new(ax, fig, SINGLE_WIDE)
+        fig, ax = _new(ax, fig, CURVE)
         colours = palette(trials[by])
         _phases_and_switches(ax, trials)
         _curve(ax, trials, measure, by, window, colours, rng)
@@ -567,7 +658,7 @@ def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: s
             _chance(ax, trials, chance)
             ax.set_ylim(-0.02, 1.02)
         _switch_rug(ax, trials, colours=colours, by=by)
-        _legend(ax)
+        _legend_below(fig, ax, made=made)
     return fig, ax
 
 
@@ -613,7 +704,7 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
     with print_style():
         made = ax is None
         if ax is None:
-            fig = fig or Figure(figsize=(SINGLE[0] + 0.9, 3.6), layout="constrained")
+            fig = fig or Figure(figsize=(SINGLE[0], 3.8), layout="constrained")
             ax = fig.subplots(2, 1, sharex=True)
         else:
             fig = fig or ax[0].figure
@@ -627,9 +718,13 @@ def sweep_certainty(trials: pd.DataFrame, *, by: str = "group", window: int = 1,
                 _curve(a, trials, m, by, window, colours, rng)
             else:
                 a.text(0.5, 0.5, "not recorded", transform=a.transAxes, ha="center")
-            _switch_rug(a, trials, colours=colours, by=by)
         ax[0].set_xlabel("")
-        _legend(ax[0])
+        # one rug, under the lower panel (the one with the x axis), not between the panels
+        _switch_rug(ax[-1], trials, colours=colours, by=by)
+        handles, labels = ax[0].get_legend_handles_labels()
+        if not handles:
+            handles, labels = ax[-1].get_legend_handles_labels()
+        _legend_below(fig, ax[0], made=made, handles=handles, labels=labels)
         if made if letters is None else letters:
             panel_letters(ax)
     return fig, ax
@@ -653,6 +748,32 @@ def _bar_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
     edge = 50 * (1 - level)
     lo, hi = np.nanpercentile(means, (edge, 100 - edge))
     return float(lo), float(hi)
+
+
+def _mark_flat_bars(ax: Axes, order: Sequence, groups: Sequence, width: float,
+                    by_cell: dict) -> None:
+    """Label the bars that would look missing.
+
+    "0" on a bar of height 0, its value on a bar lower than 2 % of the y range, "n/a" where a
+    bar has no rats (gids ``"zero-bar"``, ``"small-bar"``, ``"empty-bar"``).
+    """
+    lo, hi = ax.get_ylim()
+    for h, level in enumerate(order):
+        x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
+        for xi, g in zip(x, groups, strict=True):
+            v = by_cell.get((g, level), np.empty(0))
+            v = v[np.isfinite(v)]
+            if not len(v):
+                text, gid = "n/a", "empty-bar"
+            elif float(np.mean(v)) == 0.0:
+                text, gid = "0", "zero-bar"
+            elif abs(float(np.mean(v))) < 0.02 * (hi - lo):
+                text, gid = f"{float(np.mean(v)):.1g}", "small-bar"
+            else:
+                continue
+            ax.annotate(text, (xi, 0.0), xytext=(0, 3), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=6, color="0.2", gid=gid,
+                        annotation_clip=False)
 
 
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
@@ -710,8 +831,9 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
     jitter = 0.12 / n_h
     by_cell = {key: part[measure].to_numpy(float)
                for key, part in rats.groupby([by, trial_type], sort=False)}
+    made = ax is None
     with print_style():
-        fig, ax = _new(ax, fig, SINGLE_WIDE)
+        fig, ax = _new(ax, fig, CURVE)
         colours = sns.color_palette("Greys", n_h + 1)[1:]
         for h, level in enumerate(order):
             x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
@@ -724,7 +846,7 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                 if np.isfinite(lo):
                     ax.plot([xi - cap, xi + cap, np.nan, xi, xi, np.nan, xi - cap, xi + cap],
                             [lo, lo, np.nan, lo, hi, np.nan, hi, hi], color="0.1",
-                            linewidth=0.9)
+                            linewidth=0.9, gid="errorbar")
         for h, level in enumerate(order):
             x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
             for xi, v in zip(x, [by_cell.get((g, level), np.empty(0)) for g in groups],
@@ -733,11 +855,15 @@ def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str 
                     dx = rng.uniform(-jitter, jitter, len(v)) if len(v) > 1 else 0.0
                     ax.scatter(xi + dx, v, s=9, color="0.1", alpha=0.75, linewidths=0,
                                zorder=1.5)
-        ax.set_xticks(range(len(groups)), [str(g) for g in groups])
+        _mark_flat_bars(ax, order, groups, width, by_cell)
+        names = [str(g) for g in groups]
+        turn = sum(len(n) + 2 for n in names) > 34       # wider than one column's axis
+        ax.set_xticks(range(len(groups)), names, rotation=30 if turn else 0,
+                      ha="right" if turn else "center", rotation_mode="anchor")
         ax.set_xlim(-0.5, len(groups) - 0.5)
         ax.set_xlabel("")
         ax.set_ylabel(_label(measure))
-        _legend(ax, title=trial_type.replace("_", " "))
+        _legend_below(fig, ax, made=made, title=trial_type.replace("_", " "))
     return fig, ax
 
 
@@ -848,7 +974,8 @@ def maze_paths(ds: xr.Dataset, *, recorded: int = -1, by: str = "group", ax: Axe
                 continue
             ax.plot(x + off, y + off, color=colours[g], lw=lw, zorder=3,
                     label=rat_name(g, ds["subject_in_group"].values[s]))
-            ax.plot(x[-1] + off, y[-1] + off, "o", ms=3, color=colours[g], zorder=4)
+            ax.plot(x[-1] + off, y[-1] + off, "o", ms=3, color=colours[g], zorder=4,
+                    gid="path-end")
         ax.set_title(f"{_unit_of(ds)} {episode}", fontsize=7)
         ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
     return fig, ax
@@ -924,7 +1051,7 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
     action = acts.index(action) if action in acts else -1
     px = ds["traj_x"].values[subject, recorded, : step + 1]
     py = ds["traj_y"].values[subject, recorded, : step + 1]
-    colours = sns.color_palette("colorblind", 8)
+    colours = {b: mpl.colors.to_rgb(BRANCH_COLOURS[a]) for b, a in enumerate(acts)}
     single = ax is not None and not isinstance(ax, (list, tuple, np.ndarray))
     # a branch whose first action runs into a wall stays on the rat's cell at depth 1: drawn
     # under the real branches (thin, dashed), so that it never hides the one that moves
@@ -977,6 +1104,11 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
         if single:
             _legend(maze_ax, title="sweep branch (first action)")
         else:
+            # one legend for both panels: the branches (drawn in both) and panel a's path,
+            # rat and obstacle tracks, so that every line of the figure is named
+            extra = [(h, lab) for h, lab in zip(*maze_ax.get_legend_handles_labels(),
+                                                strict=True)
+                     if lab in ("path so far", "rat", "moving obstacle track")]
             ahead = ax[1]
             for b, bs in lines:
                 ok = np.isfinite(bx[b])
@@ -986,7 +1118,10 @@ def theta_sweep(ds: xr.Dataset, *, subject: int | None = None, recorded: int | N
                            label=label(bs), **st)
             ahead.set_xlabel("sweep depth")
             ahead.set_ylabel("decoded position ahead of the rat (cells)")
-            _legend(ahead, title="first action")
+            handles, labels = ahead.get_legend_handles_labels()
+            _legend(ahead, handles=handles + [h for h, _ in extra],
+                    labels=labels + [lab for _, lab in extra],
+                    title="sweep branch (first action)")
             if letters is None and made or letters:
                 panel_letters(ax)
     return fig, ax
@@ -1067,7 +1202,7 @@ def maze_blocks(ds: xr.Dataset, *, ax: Axes | None = None, fig: Figure | None = 
         raise MissingData("no phase closes a cell: add a [[phases]] table with a layout that "
                           "blocks a path (docs/protocols.md, 'A phase's own walls')")
     world = world_of(ds)
-    colours = sns.color_palette("dark", max(len(blocks), 3))
+    colours = list(palette(list(blocks)).values())
     h, w = world.layout.free.shape
     with print_style():
         fig, ax = _new(ax, fig, (SINGLE[0] + 1.2, min(SINGLE[0] * h / w, 4.5) + 0.3))
@@ -1122,8 +1257,7 @@ def route_choices(trials: pd.DataFrame, *, phases: Sequence[str], by: str = "gro
     table = pd.DataFrame(rows)
     routes = sorted(r for r in table["route"].unique() if r != "none")
     routes += ["none"] if "none" in set(table["route"]) else []
-    colours = dict(zip(routes, sns.color_palette("colorblind", max(len(routes), 3)),
-                       strict=False))
+    colours = palette(routes)
     colours["none"] = (0.8, 0.8, 0.8)
     bars = list(dict.fromkeys(zip(table["phase"], table["group"], strict=True)))
     with print_style():

@@ -10,13 +10,16 @@ import matplotlib
 matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 from _analysis_data import make_dataset  # noqa: E402
 from hcvstr.analysis import figures as F  # noqa: E402
 from hcvstr.analysis.measures import trial_table  # noqa: E402
-from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+
+from hcvstr import ACTIONS  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -77,19 +80,121 @@ def _outside(fig, ax, legend) -> bool:
     return not box.overlaps(area)
 
 
-def test_legends_sit_outside_the_data_area(sr, tr):
+def _legends(fig, ax=None) -> list:
+    """Every legend of the figure: its axes' and the figure's own."""
+    axes = fig.axes + [c for a in fig.axes for c in a.child_axes]
+    return [a.get_legend() for a in axes if a.get_legend() is not None] + list(fig.legends)
+
+
+def test_legends_sit_outside_the_data_area_and_fit_a_column(sr, tr):
     _, t = sr
     for fig, ax in (F.learning_curves(t), F.learning_curves(t, measure="correct", window=5),
                     F.vte_by_group(t), F.zidphi_distribution(t)):
-        assert ax.get_legend() is not None and _outside(fig, ax, ax.get_legend())
+        (legend,) = _legends(fig)
+        assert _outside(fig, ax, legend)
+        for rug in ax.child_axes:
+            assert not legend.get_window_extent().overlaps(rug.get_window_extent())
+        # under a one-column figure, or beside it within the wide single-plot size
+        assert legend.get_window_extent().width <= fig.bbox.width
+        assert fig.get_figwidth() <= F.SINGLE_WIDE[0]
+    fig, ax = F.learning_curves(t)
+    assert fig.get_figwidth() == F.SINGLE[0] and fig.legends      # one column, legend under
+    fig.draw_without_rendering()
+    assert fig.legends[0].get_window_extent().y1 < min(
+        a.get_window_extent().y0 for a in [ax, *ax.child_axes])
     fig, axes = F.sweep_certainty(tr[1])
-    assert _outside(fig, axes[0], axes[0].get_legend())
+    (legend,) = _legends(fig)
+    assert all(_outside(fig, a, legend) for a in axes)
     fig, axes = F.theta_sweep(tr[0])
     assert _outside(fig, axes[1], axes[1].get_legend())
     fig = Figure()
     ax = fig.subplots()
     F.theta_sweep(tr[0], ax=ax)
     assert _outside(fig, ax, ax.get_legend())
+    fig = Figure(layout="constrained")       # axes passed in: the legend beside them
+    ax = fig.subplots()
+    F.learning_curves(t, ax=ax)
+    assert ax.get_legend() is not None and not fig.legends
+
+
+#: Lines that belong to a labelled line or bar (a path's end dot, a bar's CI): not in a legend.
+_PARTS = {"errorbar", "path-end"}
+
+
+def _line_colour(line):
+    if line.get_linestyle() in ("None", "", " "):
+        return (matplotlib.colors.to_hex(line.get_markerfacecolor()),
+                matplotlib.colors.to_hex(line.get_markeredgecolor()))
+    return matplotlib.colors.to_hex(line.get_color())
+
+
+def _every_line_named_and_no_colour_twice(fig):
+    legends = _legends(fig)
+    named = {t.get_text() for lg in legends for t in lg.get_texts()}
+    for a in fig.axes:
+        for ln in a.lines:
+            if ln.get_gid() in _PARTS or not len(ln.get_xdata()):
+                continue
+            label = ln.get_label().lstrip("_")
+            assert label in named, f"a line not in any legend: {label!r}"
+    for lg in legends:
+        colours = [_line_colour(h) for h in lg.legend_handles if isinstance(h, Line2D)]
+        assert len(colours) == len(set(colours)), f"a colour twice in one legend: {colours}"
+
+
+def test_every_line_is_in_a_legend_and_no_legend_repeats_a_colour(sr, tr, dyn):
+    many = sr[1].copy()
+    names = ["a", "b", "c", "d", "e", "f", "g", "h"]          # 8 groups: the 8 colours
+    many["group"] = [names[int(s) % 8] for s in many["subject"]]
+    many = pd.concat([many.assign(subject=many["subject"] + 100 * k,
+                                  group=[names[(int(s) + k) % 8] for s in many["subject"]])
+                      for k in range(3)], ignore_index=True)
+    for fig, _ in (F.learning_curves(sr[1]), F.learning_curves(sr[1], measure="correct"),
+                   F.learning_curves(tr[1], measure="correct"), F.learning_curves(many),
+                   F.sweep_certainty(tr[1]), F.sweep_certainty(many), F.vte_by_group(sr[1]),
+                   F.maze_paths(dyn[0]), F.maze_paths(sr[0]), F.theta_sweep(dyn[0]),
+                   F.theta_sweep(tr[0]), F.theta_sweep(sr[0])):
+        _every_line_named_and_no_colour_twice(fig)
+    # the dashed line of a switch all rats share is in the legend
+    assert "goal switch" in {t.get_text() for lg in _legends(F.learning_curves(tr[1])[0])
+                             for t in lg.get_texts()}
+
+
+def test_palettes_are_okabe_ito_with_no_colour_twice():
+    assert len(set(F.OKABE_ITO)) == 8 and set(F.BRANCH_COLOURS) == set(F.OKABE_ITO)
+    eight = F.palette(list("abcdefgh"))
+    assert [matplotlib.colors.to_hex(c) for c in eight.values()] == [c.lower()
+                                                                    for c in F.OKABE_ITO]
+    twelve = F.palette([f"g{i}" for i in range(12)])          # beyond 8: still distinct
+    assert len({matplotlib.colors.to_hex(c) for c in twelve.values()}) == 12
+
+
+def test_theta_sweep_gives_each_first_action_its_own_colour(dyn):
+    fig, axes = F.theta_sweep(dyn[0])
+    lines = [ln for ln in axes[1].lines if not ln.get_label().startswith("_")]
+    assert len(lines) >= 3
+    colours = [matplotlib.colors.to_hex(ln.get_color()) for ln in lines]
+    assert len(set(colours)) == len(colours)
+    first = {ln.get_label().split(",")[0].split(" ")[0]: c
+             for ln, c in zip(lines, colours, strict=True)}
+    for action, colour in first.items():
+        assert colour == F.BRANCH_COLOURS[ACTIONS.index(action)].lower()
+
+
+def test_bars_of_height_zero_or_without_rats_are_marked(sr):
+    t = sr[1].copy()
+    t.loc[(t["group"] == "lesion") & (t["trial_type"] == "post"), "vte"] = 0.0
+    _, ax = F.vte_by_group(t)
+    zero = [a for a in ax.texts if a.get_gid() == "zero-bar"]
+    assert len(zero) == 1 and zero[0].get_text() == "0"
+    # the mark sits on the lesion group's post bar
+    assert zero[0].xy[0] == pytest.approx(1 + 0.2) and zero[0].xy[1] == 0.0
+    t = t[~((t["group"] == "sham") & (t["trial_type"] == "pre"))]
+    _, ax = F.vte_by_group(t)
+    assert [a.get_text() for a in ax.texts if a.get_gid() == "empty-bar"] == ["n/a"]
+    t.loc[(t["group"] == "sham") & (t["trial_type"] == "post"), "vte"] = 1e-3
+    _, ax = F.vte_by_group(t)
+    assert [a.get_text() for a in ax.texts if a.get_gid() == "small-bar"] == ["0.001"]
 
 
 def _chance(ax):
@@ -111,26 +216,45 @@ def test_accuracy_plots_have_the_chance_line(sr, tr):
     assert set(np.round(line.get_ydata(), 6)) == {0.5, round(1 / 3, 6)}  # 2, then 3 choices
 
 
-def test_serial_reversal_marks_each_rats_own_switches(sr, tr):
+def test_serial_reversal_marks_each_rats_own_switches_in_an_axes_of_their_own(sr, tr):
     _, t = sr
-    _, ax = F.learning_curves(t, measure="correct", window=5)
-    rugs = [c for c in ax.collections if isinstance(c, LineCollection)
-            and c.get_gid() == "switch-rug"]
-    assert rugs
-    n_ticks = sum(len(c.get_segments()) for c in rugs)
+    fig, ax = F.learning_curves(t, measure="correct", window=5)
+    (rug,) = ax.child_axes
+    assert rug.get_gid() == "switch-rug"
+    ticks = [c for c in rug.collections if c.get_gid() == "switch-rug"]
+    assert ticks and not [c for c in ax.collections if c.get_gid() == "switch-rug"]
+    n_ticks = sum(len(c.get_segments()) for c in ticks)
     d = t.sort_values(["subject", "episode"])
     changed = (d["block"] != d.groupby("subject")["block"].shift()) & (d["block"] > 0)
     assert n_ticks == int(changed.sum())
-    # one row per rat, in the strip under the data
-    rows = {round(float(s[0][1]), 6) for c in rugs for s in c.get_segments()}
-    assert len(rows) == d.loc[changed, "subject"].nunique() and max(rows) < F.RUG
+    # one row per rat, and no tick inside the data axes: the rug lies under them
+    rows = {int(np.floor(s[0][1])) for c in ticks for s in c.get_segments()}
+    assert rows <= set(range(d["subject"].nunique()))
+    assert len(rows) == d.loc[changed, "subject"].nunique()
+    fig.draw_without_rendering()
+    data, strip = ax.get_window_extent(), rug.get_window_extent()
+    assert strip.y1 < data.y0 and not strip.overlaps(data)
+    assert ax.get_ylim() == pytest.approx((-0.02, 1.02))      # the data's range, untouched
+    # the x axis is the rug's: its tick labels and label under the rug
+    assert rug.get_xlabel() == "trial" and ax.get_xlabel() == ""
+    assert rug.get_xlim() == ax.get_xlim()
+    assert F.switch_marks(t) == (False, True)
+    # two panels: one rug, under the lower one
+    _, axes = F.sweep_certainty(t)
+    assert not axes[0].child_axes and len(axes[1].child_axes) == 1
     # a reversal where every rat switches together keeps one dashed line and no rug
     _, ax = F.learning_curves(tr[1])
-    assert not [c for c in ax.collections if c.get_gid() == "switch-rug"]
+    assert not ax.child_axes and F.switch_marks(tr[1]) == (True, False)
+    assert [ln for ln in ax.lines if ln.get_gid() == "switch"]
+
+
+def _xlabel(ax) -> str:
+    """The x label of a curve's axes, or of the switch rug under it (which carries the x axis)."""
+    return ax.get_xlabel() or "".join(c.get_xlabel() for c in ax.child_axes)
 
 
 def test_x_axis_counts_trials_on_rat_tasks_and_episodes_in_robot_mazes(sr, tr, dyn):
-    assert F.learning_curves(sr[1], measure="correct")[1].get_xlabel() == "trial"
+    assert _xlabel(F.learning_curves(sr[1], measure="correct")[1]) == "trial"
     assert F.learning_curves(tr[1])[1].get_xlabel() == "trial"
     assert F.sweep_certainty(tr[1])[1][1].get_xlabel() == "trial"
     assert F.learning_curves(dyn[1])[1].get_xlabel() == "episode"
@@ -212,7 +336,8 @@ def test_print_style_is_applied_to_axes_passed_in(sr, tr):
     F.zidphi_distribution(sr[1], ax=axes[1, 2])
     for a in (axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1], axes[1, 2]):
         assert not a.spines["top"].get_visible() and not a.spines["right"].get_visible()
-        assert a.xaxis.get_ticklabels()[0].get_fontsize() == F.PRINT_STYLE["xtick.labelsize"]
+        x_axis = a.child_axes[0].xaxis if a.child_axes else a.xaxis   # a rug carries the x axis
+        assert x_axis.get_ticklabels()[0].get_fontsize() == F.PRINT_STYLE["xtick.labelsize"]
         assert a.yaxis.label.get_fontsize() == F.PRINT_STYLE["axes.labelsize"]
 
 
