@@ -31,7 +31,15 @@ from matplotlib.figure import Figure
 
 from . import figures, stats
 from .anomalies import Anomaly, find_anomalies
-from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of, world_of
+from .data import (
+    HINT_GROUPS,
+    HINT_SWITCH,
+    MissingData,
+    movers_of,
+    open_result,
+    protocol_of,
+    world_of,
+)
 from .findings import counted, scorecard
 from .measures import phase_spans, trial_table
 
@@ -137,13 +145,33 @@ def _window(t: pd.DataFrame) -> int:
     return max(1, t["episode"].nunique() // 100)
 
 
+def _marks_caption(t: pd.DataFrame, *, panel: str = "") -> str:
+    """What a curve figure marks besides its curves, as drawn (:func:`figures.switch_marks`)."""
+    unit = figures.time_unit(t)
+    parts = []
+    if t["phase"].nunique() > 1:
+        parts.append("phases named above the plot, every other one shaded")
+    dashed, rug = figures.switch_marks(t)
+    if dashed:
+        parts.append("dashed lines: goal switches shared by most rats")
+    if rug:
+        parts.append(f"ticks under the plot{panel or ''}: each rat's own goal switches (one "
+                     f"row per rat, coloured by group; a switch follows the {unit} that met the "
+                     "reversal criterion)")
+    return ("; " + "; ".join(parts)) if parts else ""
+
+
+def _smooth(w: int, unit: str) -> str:
+    return f", moving average over {w} {unit}s within each rat" if w > 1 else ""
+
+
 def _step_learning(ds, t, r: _Report) -> str:
     w = _window(t)
+    unit = figures.time_unit(t)
     fig, _ = figures.learning_curves(t, measure="path_length", window=w)
-    smooth = f", moving average over {w} episodes" if w > 1 else ""
     return r.figure(fig, "learning_curves", "Learning curves",
-                    f"Path length per episode, mean over rats with 95 % bootstrap CI band{smooth}; "
-                    "phases shaded, goal switches dashed.")
+                    f"Path length (cells) per {unit}{_smooth(w, unit)}; mean over rats with "
+                    f"95 % bootstrap CI band{_marks_caption(t)}.")
 
 
 def _step_accuracy(ds, t, r: _Report) -> str:
@@ -151,17 +179,23 @@ def _step_accuracy(ds, t, r: _Report) -> str:
         raise MissingData("every trial has the same `correct` value, so there is no accuracy "
                           "curve to draw")
     w = max(_window(t), 5)
+    unit = figures.time_unit(t)
+    chance = ("; dotted: chance, 1 / the number of choices" if "n_choices" in t
+              and (pd.to_numeric(t["n_choices"], errors="coerce") > 1).any() else "")
     fig, _ = figures.learning_curves(t, measure="correct", window=w)
     return r.figure(fig, "accuracy_curves", "Accuracy",
-                    f"Proportion correct (first place entered = goal), moving average over {w} "
-                    "trials within each rat, mean over rats with 95 % bootstrap CI band.")
+                    f"Proportion correct (first place entered = goal){_smooth(w, unit)}; mean "
+                    f"over rats with 95 % bootstrap CI band{chance}{_marks_caption(t)}.")
 
 
 def _step_sweeps(ds, t, r: _Report) -> str:
-    fig, _ = figures.sweep_certainty(t, window=_window(t))
+    w = _window(t)
+    unit = figures.time_unit(t)
+    fig, _ = figures.sweep_certainty(t, window=w)
     return r.figure(fig, "sweep_certainty", "Sweep depth and certainty",
-                    "Mean forward-sweep depth and decision certainty per episode (95 % "
-                    "bootstrap CI band over rats); goal switches dashed.")
+                    f"(a) Mean forward-sweep depth (steps) and (b) decision certainty (0–1) per "
+                    f"{unit}{_smooth(w, unit)}; mean over rats with 95 % bootstrap CI band"
+                    f"{_marks_caption(t, panel=' of panel b')}.")
 
 
 def _step_vte(ds, t, r: _Report) -> str:
@@ -173,7 +207,12 @@ def _step_vte(ds, t, r: _Report) -> str:
     return r.figure(fig, "vte_by_group", "VTE before and after discovery",
                     "VTE decisions per trial (choice-point decisions whose certainty after depth "
                     "1 was below threshold), pre- vs post-discovery within each reward block; "
-                    "bars: mean over rats (95 % bootstrap CI), points: rats.")
+                    f"bars: mean over rats (95 % bootstrap CI), points: rats{_BAR_MARKS}.")
+
+
+#: How the bar figures mark bars that would look missing (``figures._mark_flat_bars``).
+_BAR_MARKS = ("; a bar of height 0 is labelled 0, one below 2 % of the axis its value, one "
+              "without rats n/a")
 
 
 def _need_switch(t: pd.DataFrame) -> None:
@@ -187,7 +226,7 @@ def _step_vte_switch(ds, t, r: _Report) -> str:
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="around_switch")
     return r.figure(fig, "vte_around_switch", "VTE around goal switches",
                     "VTE decisions per trial in the 10 trials before and after each goal switch; "
-                    "bars: mean over rats (95 % bootstrap CI), points: rats.")
+                    f"bars: mean over rats (95 % bootstrap CI), points: rats{_BAR_MARKS}.")
 
 
 def _step_behavioural(ds, t, r: _Report) -> str:
@@ -203,23 +242,28 @@ def _step_behavioural(ds, t, r: _Report) -> str:
     figures.panel_letters(axes)
     return r.figure(fig, "behavioural_vte", "Behavioural VTE (zIdPhi)",
                     "IdPhi = summed |Δheading| in the choice-point zone, z-scored within each "
-                    "rat over its recorded trials; left: distribution with the 0.25 VTE "
-                    "threshold, right: by group and trial type.")
+                    "rat over its recorded trials; (a) distribution with the 0.25 VTE "
+                    "threshold (dashed), (b) mean over rats by group and trial type (95 % "
+                    f"bootstrap CI), points: rats{_BAR_MARKS}.")
 
 
 def _step_maze(ds, t, r: _Report) -> str:
     fig, _ = figures.maze_paths(ds)
     ep = int(ds["recorded"].values[-1])
+    movers = "; moving obstacles' tracks in grey" if len(movers_of(ds)) else ""
     return r.figure(fig, "maze_paths", "Paths in the maze",
-                    f"Each group's median rat (by path length) in the last recorded episode "
-                    f"({ep}); moving obstacles' tracks in grey.")
+                    f"Each group's median rat (by path length) in the last recorded "
+                    f"{figures._unit_of(ds)} ({ep}), a dot where its path ends{movers}.")
 
 
 def _step_theta(ds, t, r: _Report) -> str:
     fig, _ = figures.theta_sweep(ds)
     return r.figure(fig, "theta_sweep", "A theta sweep at the choice point",
-                    "The cells each sweep branch reached at depths 1…D (decoded theta "
-                    "sequence) and their distance ahead of the rat.")
+                    "(a) The rat's path so far (grey), the rat (circle) and the cells each "
+                    "sweep branch reached at depths 1…D (decoded theta sequence), one colour per "
+                    "first action, the branch of the action taken thicker, a branch whose first "
+                    "action runs into a wall thin and dashed; (b) each branch's distance ahead "
+                    "of the rat against depth.")
 
 
 def _step_final_path(ds, t, r: _Report) -> str:
@@ -227,36 +271,75 @@ def _step_final_path(ds, t, r: _Report) -> str:
     d = table[table["analysis"] == "describe"]
     summary = "; ".join(f"{row.term.split('[')[1][:-1]} {_describe(row)}"
                         for row in d.itertuples())
-    return r.table(table, "final_path_length", "Final path length (last 10 % of episodes; "
-                   "mean ± SD [95 % CI] over rats; Welch tests vs the first group, Holm)",
-                   summary)
+    return r.table(table, "final_path_length", "Final path length in cells (last 10 % of "
+                   f"{figures.time_unit(t)}s; mean ± SD [95 % CI] over rats; Welch tests vs "
+                   "the first group, Holm)", summary)
 
 
-def _step_criterion(ds, t, r: _Report) -> str:
+@dataclass(frozen=True)
+class _Criterion:
+    """The learning criterion of a run: on what, over how many trials, and its definition."""
+
+    measure: str
+    window: int
+    unit: str
+
+    @property
+    def name(self) -> str:
+        """``"trials to criterion"`` (rat tasks) or ``"episodes to criterion"`` (mazes)."""
+        return f"{self.unit}s to criterion"
+
+    @property
+    def rule(self) -> str:
+        if self.measure == "correct":
+            return f"≥ 80 % correct over {self.window} consecutive {self.unit}s"
+        return (f"mean path over {self.window} consecutive {self.unit}s ≤ 1.2 × the shortest "
+                "path")
+
+    @property
+    def count(self) -> str:
+        """How a block's count is made (the definition without "per rat and reward block")."""
+        return (f"the {self.unit}s up to and including the last of the first run that meets "
+                f"the criterion ({self.rule}), so at least {self.window}; a block that never "
+                "meets it counts its length, a lower bound (censored)")
+
+    @property
+    def definition(self) -> str:
+        return f"per rat and reward block, {self.count}"
+
+
+def _criterion_of(ds, t) -> _Criterion:
     measure = "correct" if _at_choice(ds) else "path_length"
+    return _Criterion(measure, 5 if measure == "correct" else 10, figures.time_unit(t))
+
+
+def _criterion_table(ds, t, c: _Criterion) -> pd.DataFrame:
     try:
         world = world_of(ds)
     except MissingData:
         world = None
-    crit = stats.episodes_to_criterion(t, measure=measure, window=5 if measure == "correct"
-                                       else 10, world=world)
+    return stats.episodes_to_criterion(t, measure=c.measure, window=c.window, world=world)
+
+
+def _step_criterion(ds, t, r: _Report) -> str:
+    c = _criterion_of(ds, t)
+    crit = _criterion_table(ds, t, c)
     r.table(crit, "episodes_to_criterion",
-            f"Episodes to criterion per rat and reward block ({measure}: "
-            + ("≥ 80 % correct over 5 trials" if measure == "correct"
-               else "mean over 10 episodes ≤ 1.2 × shortest path") + "; censored = never met)")
+            f"{c.name.capitalize()} per rat and reward block ({c.count})")
     first = crit[crit["block"] == 0].rename(columns={"episodes_to_criterion": "value"})
     try:
         table = stats.compare_groups(first, "value", by="group")
     except MissingData:  # one group: describe it
         table = stats.describe(first, "value", by="group")
-    table["term"] = table["term"].str.replace("value", "episodes to criterion (block 0)")
+    table["term"] = table["term"].str.replace("value", f"{c.name} (block 0)")
     n_cens = int(first["censored"].sum())
     censored = f"{n_cens} of {len(first)} rats censored at their block length"
     table["note"] = [f"{censored}; {n}" if n else censored     # keep the statistics' caveats
                      for n in table["note"].fillna("").astype(str)]
     return r.table(table, "episodes_to_criterion_tests",
-                   "Episodes to criterion in the first block by group (mean ± SD [95 % CI]; "
-                   "Welch vs the first group, Holm)",
+                   f"{c.name.capitalize()} in the first reward block by group ({c.unit}s, "
+                   "criterion run included; mean ± SD [95 % CI]; Welch vs the first group, "
+                   "Holm)",
                    "; ".join(f"{row.term.split('[')[-1][:-1]} {_describe(row)}"
                              for row in table[table["analysis"] == "describe"].itertuples())
                    + f"; {n_cens} censored")
@@ -277,8 +360,16 @@ def _step_vte_model(ds, t, r: _Report) -> str:
 
 
 def _model_summary(row) -> str:
-    """``term: estimate [CI], t(df) = …, p — caveat`` (``stats.format_estimate``)."""
-    return f"{_pretty(row.term)}: {stats.format_estimate(row)}"
+    """``term: estimate [CI], t(df) = …, p — caveat`` (``stats.format_estimate``).
+
+    A term tested on trials' degrees of freedom says why (the between–within rule).
+    """
+    text = f"{_pretty(row.term)}: {stats.format_estimate(row)}"
+    df, n = float(getattr(row, "df", np.nan)), float(getattr(row, "n_subjects", np.nan))
+    if np.isfinite(df) and np.isfinite(n) and df >= n:
+        text += (" (a within-rat term: df from trials, the between–within rule of *Reading "
+                 "this report*)")
+    return text
 
 
 def _refit_title(table: pd.DataFrame) -> str:
@@ -420,8 +511,8 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
               "the expected sign and p (Holm within a family) < 0.05; for \"no difference\" "
               "findings the TOST equivalence p < 0.05." + controls + " Full table: "
               "[scorecard.csv](scorecard.csv).",
-              "", "| finding | contrast | expected | observed [CI] | p | reproduced |",
-              "|---|---|---|---|---|---|"]
+              "", "| finding | contrast | expected | observed [CI] | unit | p | reproduced |",
+              "|---|---|---|---|---|---|---|"]
     role = (card["role"].fillna("").astype(str) if "role" in card
             else pd.Series("", index=card.index))
     of = card["of"] if "of" in card else card["id"]
@@ -442,11 +533,33 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
             name, verdict = row.id, f"**{row.reproduced}**"
         else:
             name, verdict = f"↳ {row.id}", f"{row.reproduced}: *{row.reading}*"
-        cells = (name, row.contrast, row.expected, obs, p, verdict)
+        cells = (name, row.contrast, row.expected, obs, unit_of_estimate(row), p, verdict)
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     if notes:
         lines += ["", "Notes:", ""] + [f"{n}. {_cell(why)}" for why, n in notes.items()]
     return lines + [""]
+
+
+#: The unit of an estimate on a trial-table column: a difference of per-rat means (or SDs, or
+#: a mixed model's coefficient) is in the column's own unit.
+UNITS = {"vte": "VTE / trial", "vte_count": "VTE / trial", "path_length": "cells",
+         "steps": "steps", "correct": "fraction correct", "alley_entries": "entries / trial",
+         "sweep_depth_mean": "steps of depth", "certainty_mean": "certainty (0–1)",
+         "route_after_block": "fraction of rats", "zidphi": "z", "vte_behav": "fraction of trials"}
+
+
+def unit_of_estimate(row) -> str:
+    """The unit or scale of a scorecard row's estimate, for the findings table.
+
+    A logistic GEE's estimate is a log odds ratio (``"log OR"``); a share of rats choosing a
+    route (binomial, Fisher) is a fraction of rats; every other estimate is in the unit of the
+    trial-table column its ``measure`` names (:data:`UNITS`; the column's name when unknown).
+    """
+    if str(getattr(row, "test", "")) == "gee_logit":
+        return "log OR"
+    column = str(getattr(row, "measure", "")).split()[-1].strip("`") if str(
+        getattr(row, "measure", "")).split() else ""
+    return UNITS.get(column, column)
 
 
 def _observed(row) -> tuple[str, str]:
@@ -461,15 +574,111 @@ def _observed(row) -> tuple[str, str]:
     caveat = stats.caveats(row.note)
     if not np.isfinite(est):
         return stats.NOT_ESTIMABLE, caveat or str(row.note) or ""
-    # the scale of the estimate where it is not the measure's own: a logistic GEE's log odds ratio
-    text = ("log OR " if getattr(row, "test", "") == "gee_logit" else "") + _fmt(est)
+    # the unit or scale (a logistic GEE's log odds ratio) is the table's unit column
+    text = _fmt(est)
     if np.isfinite(lo) and np.isfinite(hi):
         text += f" [{_fmt(lo)}, {_fmt(hi)}]"
     if not caveat:
         return text, ""
     mark = ("refit: cluster-robust OLS" if "refitted as OLS" in caveat
-            else caveat.split(":")[0].split(";")[0].strip()[:40])
+            else re.split(r"[:;(]", caveat)[0].strip()[:40])
     return f"{text}, {mark}", caveat
+
+
+def _reading_md(ds: xr.Dataset, t: pd.DataFrame, r: _Report, found: list[Anomaly]) -> list[str]:
+    """The "Reading this report" section.
+
+    Units, the one rule for degrees of freedom, the criterion's definition, and numbers that
+    look contradictory explained from this run's data.
+    """
+    titles = " ".join(title for title, _, _ in r.tables)
+    lines = ["## Reading this report", ""]
+    lines.append(
+        "**Units.** Every estimate is in the unit of its measure (the findings table's *unit* "
+        "column): VTE decisions per trial, path length in cells, accuracy as a fraction of "
+        "trials correct, sweep depth in steps; a logistic GEE's estimate is a log odds ratio "
+        "(0: no difference; the accuracy table gives exp of it, the odds ratio). A difference "
+        "is one of per-rat means unless the test is a model fitted on trials (mixed model, "
+        "GEE).")
+    lines += ["", (
+        "**Degrees of freedom, one rule for every test.** A test has the degrees of freedom of "
+        "the units its comparison varies over. Comparisons between rats (Welch, paired, TOST, "
+        "binomial, Fisher, the repeated-measures ANOVA of rat means, the GEE's sandwich, "
+        "t on n_rats − p) count rats. The linear mixed models follow the between–within rule "
+        "(SAS `DDFM=BETWITHIN`): a term constant within every rat (group) is tested on "
+        "n_rats − p_between df; a term that varies within rats (pre vs post discovery, before "
+        "vs after a switch, and their interaction with group) on n_trials − n_rats − p_within "
+        "df, so thousands: the random intercept takes out each rat's level and the contrast is "
+        "estimated within rats. That rule assumes the contrast is the same in every rat (no "
+        "random slope); the repeated-measures ANOVA on rat means is the rat-level check of the "
+        "pre–post contrast."
+        if "mixed model" in titles else
+        "**Degrees of freedom.** Every test here compares rats and counts rats in its degrees "
+        "of freedom (Welch–Satterthwaite; n_rats − p for the GEE).")]
+    c = _criterion_of(ds, t)
+    lines += ["", f"**{c.name.capitalize()}**: {c.definition}."]
+    lines += _contradictions(ds, t, c, found)
+    return lines + [""]
+
+
+def _contradictions(ds, t, c: _Criterion, found: list[Anomaly]) -> list[str]:
+    """Why a group can meet the criterion in its first block and never learn (a warning).
+
+    With this run's numbers: the first block against the blocks after it.
+    """
+    flagged = list(dict.fromkeys(a.group for a in found if a.kind in ("never_learned",
+                                                                        "at_chance")))
+    if not flagged or "block" not in t:
+        return []
+    crit = _criterion_table(ds, t, c)
+    first = crit[crit["block"] == 0]
+    out = []
+    for g in flagged:
+        mine = first[first["group"] == g]
+        if mine.empty or mine["censored"].all():
+            continue
+        d = t[t["group"] == g]
+        in_first = d.loc[d["block"] == 0, c.measure].astype(float).mean()
+        after = d.loc[d["block"] > 0, c.measure].astype(float).mean()
+        blocks = d.groupby("subject")["n_blocks"].first().mean()
+        others = (t[t["group"] != g].groupby(["group", "subject"], sort=False)["n_blocks"]
+                  .first().groupby(level=0, sort=False).mean())
+        than = (" (" + ", ".join(f"{o}: {v:.1f}" for o, v in others.items()) + ")"
+                if len(others) else "")
+        if c.measure == "correct":
+            how = (f"{in_first:.0%} of its first-block {c.unit}s were correct, {after:.0%} of "
+                   "those after the first goal switch")
+            back = _share_at_previous_goal(d)
+            if np.isfinite(back):
+                how += (f", and after it {back:.0%} of its choices went to the previous block's "
+                        "goal")
+        else:
+            how = (f"its mean path was {in_first:.3g} cells in the first block and "
+                   f"{after:.3g} after the first goal switch")
+        out += ["", (
+            f"**{g}: {c.name} and \"never learned\" together.** {g} meets the criterion in "
+            f"its first reward block after {mine['episodes_to_criterion'].mean():.1f} "
+            f"{c.unit}s (mean over rats) and is still flagged under Warnings: the criterion "
+            "counts the first block only, the warning reads the last 20 % of each phase. "
+            f"Here {how}; its rats worked through {blocks:.1f} reward blocks each{than}. A "
+            "rat that learns its first goal and then keeps returning to it after the goal "
+            "moves shows both.")]
+    return out
+
+
+def _share_at_previous_goal(d: pd.DataFrame) -> float:
+    """Share of the trials after each rat's first block that chose the previous block's goal.
+
+    Perseveration; NaN without a ``choice`` column or a second block.
+    """
+    if "choice" not in d or not (d["block"] > 0).any():
+        return float("nan")
+    d = d.sort_values(["subject", "episode"])
+    goals = d.groupby(["subject", "block"])["goal"].first()
+    prev = goals.groupby(level=0).shift()
+    later = d[d["block"] > 0]
+    before = pd.MultiIndex.from_arrays([later["subject"], later["block"]])
+    return float((later["choice"].to_numpy() == prev.reindex(before).to_numpy()).mean())
 
 
 def _warnings_md(found: list[Anomaly]) -> list[str]:
@@ -481,7 +690,9 @@ def _warnings_md(found: list[Anomaly]) -> list[str]:
 
 
 def _markdown(ds: xr.Dataset, t: pd.DataFrame, r: _Report, source: Path) -> str:
-    lines = _header(ds, t, source) + _warnings_md(find_anomalies(ds)) + _findings_md(r.card)
+    found = find_anomalies(ds)
+    lines = (_header(ds, t, source) + _warnings_md(found) + _findings_md(r.card)
+             + _reading_md(ds, t, r, found))
     lines += ["## Figures", ""]
     for title, png, caption in r.figures:
         pdf = png[:-4] + ".pdf"

@@ -1022,12 +1022,15 @@ def shortest_euclidean_path(world: GridWorld, start: str | int, goal: str | int)
 
 def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
                           window: int = 10, threshold: float | None = None,
-                          tolerance: float = 0.2, world: GridWorld | None = None) -> pd.DataFrame:
+                          tolerance: float = 0.2, world: GridWorld | None = None,
+                          include_window: bool = True) -> pd.DataFrame:
     """Trials each rat needed, in each reward block, to reach a learning criterion.
 
-    The criterion is met at the first trial ``t`` of the block where the mean of ``measure``
-    over trials ``t … t + window - 1`` is at most ``threshold`` (path length) or at least
-    ``threshold`` (``correct``); the count is the number of trials before ``t``.
+    The criterion is met at the first trial ``t`` (0-based within the block) where the mean of
+    ``measure`` over trials ``t … t + window - 1`` is at most ``threshold`` (path length) or at
+    least ``threshold`` (``correct``). The count is, as the rat literature counts trials to
+    criterion, every trial up to and including the last one of that window, ``t + window``
+    (at least ``window``); with ``include_window=False``, the trials before the window, ``t``.
 
     Parameters
     ----------
@@ -1045,6 +1048,10 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
         See ``threshold``.
     world : GridWorld, optional
         The maze, for the exact shortest path.
+    include_window : bool, default=True
+        Count the criterion window's own trials (the run that meets the criterion is part of
+        the learning, as in "trials to criterion, criterion run included"); False counts only
+        the trials before it (the count of hcvstr 0.2).
 
     Returns
     -------
@@ -1052,6 +1059,11 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
         One row per subject × block: ``subject``, ``group``, ``algorithm``, ``block``, ``goal``,
         ``threshold``, ``episodes_to_criterion`` and ``censored`` (criterion never met; the
         count is then the block length, a lower bound).
+
+    Examples
+    --------
+    A block of 8 trials, correct from its third on, with a window of 5 trials: the criterion
+    run is trials 2–6 (0-based), so the count is 7 (2 before it with ``include_window=False``).
     """
     higher_is_better = measure == "correct"
     rows = []
@@ -1087,7 +1099,9 @@ def episodes_to_criterion(trials: pd.DataFrame, *, measure: str = "path_length",
         hit = np.nonzero(means >= thr if higher_is_better else means <= thr)[0]
         rows.append(dict(subject=s, group=group[first], algorithm=algorithm[first], block=b,
                          goal=goal[first], threshold=thr,
-                         episodes_to_criterion=float(hit[0]) if hit.size else float(len(v)),
+                         episodes_to_criterion=(float(hit[0] + (window if include_window
+                                                                 else 0))
+                                                if hit.size else float(len(v))),
                          censored=not hit.size))
     return pd.DataFrame(rows)
 

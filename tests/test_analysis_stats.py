@@ -159,9 +159,12 @@ def test_shortest_path_and_episodes_to_criterion():
                            "episode": range(len(lengths)), "start": "S", "goal": "A",
                            "reached_goal": True, "path_length": np.array(lengths, float)})
     c = stats.episodes_to_criterion(trials, window=3, world=w).iloc[0]
-    # threshold 1.2 × 7 = 8.4; the first 3-trial window with mean ≤ 8.4 starts at trial 2.
-    assert c["threshold"] == pytest.approx(8.4) and c["episodes_to_criterion"] == 2
+    # threshold 1.2 × 7 = 8.4; the first 3-trial window with mean ≤ 8.4 is trials 2–4
+    # (0-based): 5 trials to criterion with the criterion run, 2 before it
+    assert c["threshold"] == pytest.approx(8.4) and c["episodes_to_criterion"] == 5
     assert not c["censored"]
+    before = stats.episodes_to_criterion(trials, window=3, world=w, include_window=False)
+    assert before["episodes_to_criterion"].iloc[0] == 2
     never = stats.episodes_to_criterion(trials.assign(path_length=30.0), window=3, world=w)
     assert never["censored"].all() and never["episodes_to_criterion"].iloc[0] == len(lengths)
 

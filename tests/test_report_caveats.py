@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _analysis_data import make_dataset
-from hcvstr.analysis import report, stats
+from hcvstr.analysis import open_result, report, stats
 from hcvstr.analysis.report import write_report
 from test_stats_degenerate import F_MIXED, zero_variance_trials
 
@@ -34,7 +34,41 @@ def test_an_unestimable_row_reads_not_estimable_not_nan():
                             note="REML; mixed model degenerate: variance at 0; refitted as OLS")
     assert report._observed(refit)[0] == "0.48 [0.287, 0.673], refit: cluster-robust OLS"
     gee = SimpleNamespace(estimate=2.39, ci_low=2.23, ci_high=2.56, note="GEE", test="gee_logit")
-    assert report._observed(gee) == ("log OR 2.39 [2.23, 2.56]", "")
+    assert report._observed(gee) == ("2.39 [2.23, 2.56]", "")     # its scale: the unit column
+    warned = SimpleNamespace(estimate=8.34, ci_low=7.68, ci_high=9.0,
+                             note="REML; optimiser warning (random-intercept variance may be at 0)")
+    assert report._observed(warned) == ("8.34 [7.68, 9], optimiser warning",
+                                        "optimiser warning (random-intercept variance may be at 0)")
+
+
+def test_every_estimate_says_its_unit_or_scale():
+    def unit(test, measure):
+        return report.unit_of_estimate(SimpleNamespace(test=test, measure=measure))
+
+    assert unit("gee_logit", "correct") == "log OR"
+    assert unit("mixedlm", "vte") == unit("tost_paired", "per-rat mean of vte") == "VTE / trial"
+    assert unit("welch", "per-rat sd of path_length") == "cells"
+    assert unit("tost_ind", "per-rat mean of correct") == "fraction correct"
+    assert unit("binomial", "per-rat first selected trial: route_after_block") == \
+        "fraction of rats"
+    assert unit("welch", "per-rat mean of alley_entries") == "entries / trial"
+    assert unit("welch", "per-rat mean of new_column") == "new_column"   # named, never blank
+    card = pd.DataFrame({"id": ["a"], "contrast": ["sham − lesion"], "expected": ["> 0"],
+                         "estimate": [2.41], "ci_low": [2.14], "ci_high": [2.69],
+                         "p_adjusted": [1e-6], "reproduced": ["yes"], "note": ["GEE"],
+                         "test": ["gee_logit"], "measure": ["correct"]})
+    lines = report._findings_md(card)
+    assert any("| observed [CI] | unit |" in ln for ln in lines)
+    assert "| 2.41 [2.14, 2.69] | log OR |" in "\n".join(lines)
+
+
+def test_the_share_of_choices_at_the_previous_goal_is_counted_per_rat_and_block():
+    # rat 0: block 0 goal A, block 1 goal B (choices A, A, B); rat 1: one block only
+    t = pd.DataFrame({"subject": [0, 0, 0, 0, 0, 1, 1], "episode": [0, 1, 2, 3, 4, 0, 1],
+                      "block": [0, 0, 1, 1, 1, 0, 0], "goal": ["A", "A", "B", "B", "B", "C", "C"],
+                      "choice": ["A", "A", "A", "A", "B", "C", "C"]})
+    assert report._share_at_previous_goal(t) == pytest.approx(2 / 3)
+    assert np.isnan(report._share_at_previous_goal(t[t["subject"] == 1]))
 
 
 def test_the_findings_table_keeps_each_cell_short_and_explains_each_caveat_once():
@@ -69,6 +103,19 @@ def test_report_md_has_no_nan_and_the_criterion_table_keeps_the_statistics_note(
     md = write_report(path, tmp_path / "r", progress=lambda *_: None).path.read_text()
     assert not re.search(r"\bnan\b", md, flags=re.IGNORECASE)
     assert "bootstrap CI band" in md
+    # the reading notes: the one df rule, the criterion as counted (its run included), and a
+    # group flagged as never learning that met the criterion in its first block explained
+    reading = md[md.index("## Reading this report"):md.index("## Figures")]
+    assert "between–within rule" in reading and "up to and including" in reading
+    assert "within-rat term: df from trials" in md     # beside each such t in the statistics
+    found = [report.Anomaly("never_learned", "lesion", "", "lesion never learned")]
+    ds = open_result(path)
+    from hcvstr.analysis.measures import trial_table
+    t = trial_table(ds)
+    text = "\n".join(report._contradictions(ds, t, report._criterion_of(ds, t), found))
+    crit = stats.episodes_to_criterion(t, measure="correct", window=5)
+    mean = crit[(crit["block"] == 0) & (crit["group"] == "lesion")]["episodes_to_criterion"]
+    assert f"after {mean.mean():.1f} trials" in text and "first block only" in text
     crit = pd.read_csv(tmp_path / "r" / "tables" / "episodes_to_criterion_tests.csv")
     welch = crit[crit["analysis"] != "describe"]
     assert welch["note"].str.contains("censored").all()
