@@ -107,10 +107,11 @@ SINGLE_WIDE = (4.6, 2.4)
 CURVE = (SINGLE[0], 2.7)
 
 #: Okabe & Ito's colour-blind-safe qualitative palette (Okabe & Ito 2008; Wong 2011, Nat.
-#: Methods 8:441): blue, orange, bluish green, vermillion, reddish purple, sky blue, yellow,
-#: black. Groups take them in order; sweep branches by first action (:data:`BRANCH_COLOURS`).
-OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442",
-             "#000000")
+#: Methods 8:441): blue, orange, bluish green, vermillion, reddish purple, sky blue, black,
+#: yellow. Groups take them in this order (yellow, the faintest line on white, only for an
+#: eighth group); sweep branches by first action (:data:`BRANCH_COLOURS`).
+OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#000000",
+             "#F0E442")
 #: The colour of a sweep branch by its first action (``hcvstr.ACTIONS`` order N, NE, E, SE, S,
 #: SW, W, NW): the 8 Okabe–Ito colours, each once; the paler yellow and sky blue on diagonals.
 BRANCH_COLOURS = ("#0072B2", "#56B4E9", "#009E73", "#F0E442", "#D55E00", "#E69F00", "#CC79A7",
@@ -176,9 +177,9 @@ def _legend(ax: Axes, **kw):
     return ax.legend(**kw)
 
 
-#: Characters of 7 pt legend text that fit across a one-column figure (3.4 in), handles and
-#: column gaps counted as 6 characters an entry.
-_BELOW_CHARS = 58
+#: Characters of 7 pt legend text that fit across a one-column figure (3.4 in, about 3.5 pt
+#: a character), a short handle and the column gap counted as 5 characters an entry.
+_BELOW_CHARS = 70
 
 
 def _legend_below(fig: Figure, ax: Axes, *, made: bool, handles=None, labels=None, **kw):
@@ -191,14 +192,19 @@ def _legend_below(fig: Figure, ax: Axes, *, made: bool, handles=None, labels=Non
     """
     if handles is None:
         handles, labels = ax.get_legend_handles_labels()
+    # the groups first, then the marks (goal switch, chance), whatever order they were drawn in
+    marks = [getattr(h, "get_gid", lambda: None)() in ("switch", "chance") for h in handles]
+    order = sorted(range(len(handles)), key=lambda i: marks[i])
+    handles, labels = [handles[i] for i in order], [labels[i] for i in order]
     from matplotlib.layout_engine import ConstrainedLayoutEngine
 
     if not made or not isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
         return _legend(ax, handles=handles, labels=labels, **kw)
-    width = max((len(str(lab)) for lab in labels), default=1) + 6
+    width = max((len(str(lab)) for lab in labels), default=1) + 5
     ncols = max(1, min(len(labels), _BELOW_CHARS // width))
     kw = {"fontsize": PRINT_STYLE["legend.fontsize"], "frameon": PRINT_STYLE["legend.frameon"],
-          "title_fontsize": PRINT_STYLE["legend.fontsize"], **kw}
+          "title_fontsize": PRINT_STYLE["legend.fontsize"], "handlelength": 1.6,
+          "columnspacing": 1.0, **kw}
     return fig.legend(handles, labels, loc="outside lower center", ncols=ncols, **kw)
 
 
@@ -758,22 +764,25 @@ def _mark_flat_bars(ax: Axes, order: Sequence, groups: Sequence, width: float,
     bar has no rats (gids ``"zero-bar"``, ``"small-bar"``, ``"empty-bar"``).
     """
     lo, hi = ax.get_ylim()
+    # many narrow bars: the labels upright would run into each other
+    upright = len(order) * len(groups) <= 8
     for h, level in enumerate(order):
         x = np.arange(len(groups)) - 0.4 + width * (h + 0.5)
         for xi, g in zip(x, groups, strict=True):
             v = by_cell.get((g, level), np.empty(0))
             v = v[np.isfinite(v)]
+            mean = float(np.mean(v)) if len(v) else np.nan
             if not len(v):
                 text, gid = "n/a", "empty-bar"
-            elif float(np.mean(v)) == 0.0:
+            elif abs(mean) <= 1e-9 * max(1.0, hi - lo):   # 0, or 0 up to rounding (-1e-17)
                 text, gid = "0", "zero-bar"
-            elif abs(float(np.mean(v))) < 0.02 * (hi - lo):
-                text, gid = f"{float(np.mean(v)):.1g}", "small-bar"
+            elif abs(mean) < 0.02 * (hi - lo):
+                text, gid = f"{mean:.1g}", "small-bar"
             else:
                 continue
             ax.annotate(text, (xi, 0.0), xytext=(0, 3), textcoords="offset points",
                         ha="center", va="bottom", fontsize=6, color="0.2", gid=gid,
-                        annotation_clip=False)
+                        rotation=0 if upright else 90, annotation_clip=False)
 
 
 def vte_by_group(trials: pd.DataFrame, *, measure: str = "vte", trial_type: str = "trial_type",
@@ -1202,7 +1211,8 @@ def maze_blocks(ds: xr.Dataset, *, ax: Axes | None = None, fig: Figure | None = 
         raise MissingData("no phase closes a cell: add a [[phases]] table with a layout that "
                           "blocks a path (docs/protocols.md, 'A phase's own walls')")
     world = world_of(ds)
-    colours = list(palette(list(blocks)).values())
+    # Okabe–Ito from vermillion on: not the blue, orange and green of the routes beside it
+    colours = [mpl.colors.to_rgb(OKABE_ITO[3 + i % 5]) for i in range(len(blocks))]
     h, w = world.layout.free.shape
     with print_style():
         fig, ax = _new(ax, fig, (SINGLE[0] + 1.2, min(SINGLE[0] * h / w, 4.5) + 0.3))
