@@ -38,9 +38,14 @@ def vte_by_choices(trials: pd.DataFrame, out: Path, findings: Mapping[str, Any])
         axes = fig.subplots(1, 2)
     figures.vte_by_group(d, measure="vte", trial_type="choice_set", order=order, ax=axes[0])
     figures.vte_by_group(d, measure="correct", trial_type="choice_set", order=order, ax=axes[1])
-    axes[0].legend(title="", loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2,
-                   frameon=False)
-    axes[1].get_legend().remove()
+    # one legend for both panels, over them (an axes legend anchored above the left panel
+    # widened its layout box and pushed the right panel away)
+    handles, labels = axes[0].get_legend_handles_labels()
+    for a in axes:
+        a.get_legend().remove()
+    with figures.print_style():
+        fig.legend(handles, labels, loc="outside upper center", ncols=2, frameon=False,
+                   fontsize=figures.PRINT_STYLE["legend.fontsize"])
     figures.save_figure(fig, out / "figures", "vte_by_choices")
     return "figures/vte_by_choices.png"
 

@@ -43,7 +43,7 @@ def alley_curves(trials: pd.DataFrame, out: Path, findings: Mapping[str, Any]) -
             ax.set_visible(False)
             continue
         figures.learning_curves(part, measure="alley_entries", ax=ax, fig=fig)
-        ax.set_title(title, loc="right", pad=12)
+        ax.set_title(title, loc="right", pad=12, fontsize=figures.PRINT_STYLE["axes.titlesize"])
         ax.set_ylabel("blind-alley entries")
     axes[0].set_xlabel("")
     figures.panel_letters(axes)
