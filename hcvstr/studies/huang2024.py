@@ -48,11 +48,12 @@ def path_length_table(ds, trials: pd.DataFrame, *, protocol: str) -> pd.DataFram
     last 10 % in runs shorter than ten times that); the table gives its mean ± SD, 95 % t
     interval, minimum and maximum over rats, the path of the last episode, each rat's SD over
     the final window (how much the path still fluctuates), the share of final episodes that
-    reached the goal, episodes to criterion (a 10-episode mean within 1.2 × the shortest
-    path; a rat that never meets it counts its run length) and the shortest possible path
-    (Euclidean, √2 per diagonal, the unit of ``path_length``, and in moves), ignoring moving
-    obstacles. Welch tests of each agent against ``vte-dyna-q`` (the paper's model), Holm
-    across the paper's agents, and across the :data:`CONTROLS` among themselves.
+    reached the goal, episodes to criterion (up to and including the first 10 episodes whose
+    mean is within 1.2 × the shortest path; a rat that never meets it counts its run length)
+    and the shortest possible path (Euclidean, √2 per diagonal, the unit of ``path_length``,
+    and in moves), ignoring moving obstacles. Welch tests of each agent against
+    ``vte-dyna-q`` (the paper's model), Holm across the paper's agents, and across the
+    :data:`CONTROLS` among themselves.
 
     Parameters
     ----------
@@ -349,8 +350,9 @@ def extra_checks(trials: Mapping[str, pd.DataFrame],
                 cid, "table3", _words(
                     f"In the static maze the model converges faster than {other} (Fig. 15).",
                     agent, other, role),
-                f"{agent} − {other}", "episodes before the first 10-episode window with mean "
-                "path ≤ 1.2 × shortest", "less", x, y, (agent, other), family=family,
+                f"{agent} − {other}", "episodes up to and including the first 10-episode "
+                "window with mean path ≤ 1.2 × shortest", "less", x, y, (agent, other),
+                family=family,
                 note=f"{n_cens} of {int(c['algorithm'].isin([agent, other]).sum())} rats "
                      "censored at the run length" if n_cens else "",
                 role=role, of=of, component=component))

@@ -537,10 +537,10 @@ def render_path_table(rep: Reproduction, protocol: str) -> str:
             f"({int(first['shortest_moves'])} moves){movers}. *Episode {n_ep}*: the last "
             "episode's path. *Within-rat SD*: mean over rats of each rat's SD over the final "
             "window (how much the path still fluctuates). *Goal reached*: share of final "
-            "episodes ending at the goal. *Episodes to criterion*: episodes before the first "
-            "10-episode window whose mean path is ≤ 1.2 × the shortest (never: counted as the "
-            f"run's {n_ep}). Last column: difference of the final path from the model's, "
-            "Welch test, Holm across agents.")
+            "episodes ending at the goal. *Episodes to criterion*: episodes up to and "
+            "including the first 10-episode window whose mean path is ≤ 1.2 × the shortest "
+            f"(never: counted as the run's {n_ep}). Last column: difference of the final path "
+            "from the model's, Welch test, Holm across agents.")
     return _table(header, body) + "\n\n" + note + "\n"
 
 
