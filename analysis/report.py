@@ -533,7 +533,15 @@ def _findings_md(card: pd.DataFrame | None) -> list[str]:
             name, verdict = row.id, f"**{row.reproduced}**"
         else:
             name, verdict = f"↳ {row.id}", f"{row.reproduced}: *{row.reading}*"
-        cells = (name, row.contrast, row.expected, obs, unit_of_estimate(row), p, verdict)
+            if len(verdict) > CELL_CHARS:        # a control's long reading: a note
+                k = notes.setdefault(f"*{row.reading}*", len(notes) + 1)
+                verdict = f"{row.reproduced} (note {k})"
+        contrast = str(row.contrast)
+        if len(contrast) > CELL_CHARS and "; " in contrast:   # the trial selection: a note
+            head, selection = contrast.split("; ", 1)
+            k = notes.setdefault(f"{row.id} selects {selection}.", len(notes) + 1)
+            contrast = f"{head} (note {k})"
+        cells = (name, contrast, row.expected, obs, unit_of_estimate(row), p, verdict)
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     if notes:
         lines += ["", "Notes:", ""] + [f"{n}. {_cell(why)}" for why, n in notes.items()]
@@ -560,6 +568,10 @@ def unit_of_estimate(row) -> str:
     column = str(getattr(row, "measure", "")).split()[-1].strip("`") if str(
         getattr(row, "measure", "")).split() else ""
     return UNITS.get(column, column)
+
+
+#: The longest cell of the findings table: what does not fit goes to a numbered note under it.
+CELL_CHARS = 80
 
 
 def _observed(row) -> tuple[str, str]:

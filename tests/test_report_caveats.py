@@ -86,6 +86,21 @@ def test_the_findings_table_keeps_each_cell_short_and_explains_each_caveat_once(
     assert max(len(c) for c in cells) <= 80
     assert sum("(note 1)" in ln for ln in rows) == 2 and "(note 2)" not in "".join(lines)
     assert lines.count(f"1. {why}") == 1
+    # a control's long reading and a long trial selection go to notes too
+    reading = "carried by the ventral-striatal gate, not the forward sweep: " + "y" * 60
+    selection = "trials phase = block-A, first = 1, and a selection longer than a cell"
+    card = pd.DataFrame({
+        "id": ["claim", "ctl"], "contrast": [f"share of rats with Y − chance 0.333; {selection}",
+                                             "vte-dyna-q − gated-no-sweep"],
+        "expected": ["> 0"] * 2, "estimate": [0.5, 0.2], "ci_low": [0.1, -0.1],
+        "ci_high": [0.9, 0.5], "p_adjusted": [0.01, 0.3], "reproduced": ["yes", "no"],
+        "note": ["", ""], "role": ["claim", "ablation"], "of": ["", "claim"],
+        "reading": ["", reading]})
+    lines = report._findings_md(card)
+    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| finding")]
+    assert max(len(c.strip()) for ln in rows for c in ln.strip("|").split("|")) <= 80
+    assert "| no (note 2) |" in "\n".join(rows)
+    assert f"1. claim selects {selection}." in lines and f"2. *{reading}*" in lines
 
 
 def test_the_doc_tables_name_the_refit():
