@@ -118,6 +118,10 @@ def test_report_md_has_no_nan_and_the_criterion_table_keeps_the_statistics_note(
     md = write_report(path, tmp_path / "r", progress=lambda *_: None).path.read_text()
     assert not re.search(r"\bnan\b", md, flags=re.IGNORECASE)
     assert "bootstrap CI band" in md
+    rows = [ln for ln in md.splitlines() if ln.startswith("| ") and "| finding |" not in ln]
+    assert rows and max(len(c.strip()) for ln in rows for c in ln.strip("|").split(" | ")) <= 80
+    # the captions say what is drawn: a serial reversal's rug, no dashed switch lines
+    assert "ticks under the plot" in md and "dashed lines: goal switches" not in md
     # the reading notes: the one df rule, the criterion as counted (its run included), and a
     # group flagged as never learning that met the criterion in its first block explained
     reading = md[md.index("## Reading this report"):md.index("## Figures")]
