@@ -629,8 +629,11 @@ def learning_curves(trials: pd.DataFrame, *, measure: str = "path_length", by: s
                     fig: Figure | None = None) -> tuple[Figure, Axes]:
     """Learning curves: mean over rats with a 95 % bootstrap band, one line per group.
 
-    Phases shaded, goal switches marked (each rat's own in serial reversals), the legend outside
-    the data area, the x axis in trials or episodes (:func:`time_unit`).
+    Phases shaded, goal switches marked: dashed where most rats share them, and each rat's own
+    (serial reversals) in a rug axes under ``ax`` that then carries the x axis (its tick labels
+    and label; ``ax.child_axes``, :func:`switch_marks`). The legend lies under the figure when
+    this function makes it, beside ``ax`` when ``ax`` is given; the x axis counts trials or
+    episodes (:func:`time_unit`).
 
     Parameters
     ----------
