@@ -9,6 +9,11 @@
     hcvstr params [PRESET] [--markdown] [--presets]
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
+    hcvstr compare RATS.nc MODEL.nc -o REPORT_DIR [--margin M] [--z-within subject|session]
+                   [--vte-threshold T] [--contrasts LIST] [--cohorts K] [--seed N] [--force]
+                   [--quiet]
+    hcvstr export RUN.nc --nwb DIR [--step-time S] [--cell-size CM] [--samples-per-step N]
+                  [--force]
     hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR | --update-committed]
                      [--allow-dirty] [--check] [--jobs N] [--quick] [--force]
 
@@ -143,6 +148,50 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--force", action="store_true",
                      help="write into an existing report directory (its files are replaced)")
     ana.add_argument("--quiet", action="store_true", help="no progress messages")
+
+    cmp = sub.add_parser("compare", help="compare a lab cohort with a model run of the same "
+                                         "protocol (report directory)",
+                         description="Put a cohort of rats (a dataset from `hcvstr import`) "
+                                     "beside a model run of the same protocol: the published "
+                                     "findings on each, within-subject zIdPhi contrasts "
+                                     "model vs rats with an equivalence test, and a "
+                                     "simulation check. See docs/real-data-compare.md.")
+    cmp.add_argument("rats", metavar="RATS.nc", type=Path)
+    cmp.add_argument("model", metavar="MODEL.nc", type=Path)
+    cmp.add_argument("-o", "--output", metavar="REPORT_DIR", type=Path, required=True)
+    cmp.add_argument("--margin", type=_scale, metavar="M",
+                     help="equivalence margin of 'matches', in zIdPhi units (default 0.3)")
+    cmp.add_argument("--z-within", choices=("subject", "session"),
+                     help="z-score IdPhi within subject (default) or session, on both sides")
+    cmp.add_argument("--vte-threshold", type=float, metavar="T",
+                     help="a VTE trial has zIdPhi > T (default 0.25)")
+    cmp.add_argument("--contrasts", metavar="LIST",
+                     help="comma-separated contrasts: discovery, switch (default both)")
+    cmp.add_argument("--cohorts", type=_count(1), metavar="K",
+                     help="model cohorts of the rats' size in the simulation check "
+                          "(default 1000)")
+    cmp.add_argument("--seed", type=_count(0), metavar="N",
+                     help="seed of the simulation check's generator (default 0)")
+    cmp.add_argument("--force", action="store_true",
+                     help="write into an existing report directory (its files are replaced)")
+    cmp.add_argument("--quiet", action="store_true", help="no progress messages")
+
+    exp = sub.add_parser("export", help="write a run's subjects as NWB files (one per subject)",
+                         description="Write one NWB file per simulated subject: position as "
+                                     "a SpatialSeries at a nominal step time, the trials "
+                                     "table, the choice-point passes, the lesion in the "
+                                     "subject metadata. Needs pynwb (pip install "
+                                     "'hcvstr[nwb]'). See docs/real-data-compare.md.")
+    exp.add_argument("result", metavar="RUN.nc", type=Path)
+    exp.add_argument("--nwb", metavar="DIR", type=Path, required=True,
+                     help="directory for the NWB files")
+    exp.add_argument("--step-time", type=_scale, metavar="S",
+                     help="seconds per model step (default 0.2)")
+    exp.add_argument("--cell-size", type=_scale, metavar="CM",
+                     help="centimetres per grid cell (default 10)")
+    exp.add_argument("--samples-per-step", type=_count(1), metavar="N",
+                     help="position samples per step, linearly between cells (default 1)")
+    exp.add_argument("--force", action="store_true", help="overwrite existing NWB files")
 
     rep = sub.add_parser("reproduce", help="run, analyse and score a paper's shipped protocols",
                          description="Run a paper's shipped protocols at full size (each with "
@@ -483,6 +532,74 @@ def _analyze(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _report_dir(out: Path, force: bool) -> None:
+    """Refuse a report directory that is a file, or exists without ``--force``."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: is a file; expected a report directory (e.g. -o report)")
+    if out.exists() and not force:
+        raise ConfigError(f"{out}: exists; pass --force to write the report into it")
+    from .cohort import check_writable
+
+    check_writable(out / "report.md", "a report directory that can be created (e.g. -o report)")
+
+
+def _compare(args: argparse.Namespace) -> int:
+    for path in (args.rats, args.model):
+        if not path.is_file():
+            raise ConfigError(f"{path}: no such dataset (e.g. rats.nc from `hcvstr import`, "
+                              "model.nc from `hcvstr run`)")
+    _report_dir(args.output, args.force)
+    try:
+        from hcvstr.analysis.compare import CompareParams, compare
+    except ImportError as err:
+        raise ConfigError(f"hcvstr compare: the analysis layer is not available ({err})"
+                          ) from None
+    given = {"margin": args.margin, "z_within": args.z_within,
+             "vte_threshold": args.vte_threshold, "n_cohorts": args.cohorts, "seed": args.seed,
+             "contrasts": (tuple(c.strip() for c in args.contrasts.split(",") if c.strip())
+                           if args.contrasts is not None else None)}
+    params = CompareParams(**{k: v for k, v in given.items() if v is not None})
+    result = compare(args.rats, args.model, params=params,
+                     names={"rats": str(args.rats), "model": str(args.model)})
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr)
+
+    try:
+        path = result.write(args.output, progress=say)
+    except OSError as err:
+        return _write_failed("compare", err, args.output, "rerun the same command with --force")
+    for line in result.summary():
+        print(line)
+    print(f"report written to {path}")
+    return EXIT_OK
+
+
+def _export(args: argparse.Namespace) -> int:
+    if not args.result.is_file():
+        raise ConfigError(f"{args.result}: no such dataset (e.g. results/tmaze_reversal.nc "
+                          "from `hcvstr run`)")
+    out = args.nwb
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: is a file; expected a directory for the NWB files "
+                          "(e.g. --nwb nwb/)")
+    try:
+        from hcvstr.analysis.export import ExportParams, export_nwb
+    except ImportError as err:
+        raise ConfigError(f"hcvstr export: the analysis layer is not available ({err})"
+                          ) from None
+    given = {"step_time": args.step_time, "cell_size": args.cell_size,
+             "samples_per_step": args.samples_per_step}
+    params = ExportParams(**{k: v for k, v in given.items() if v is not None})
+    try:
+        paths = export_nwb(args.result, out, params=params, force=args.force)
+    except OSError as err:
+        return _write_failed("export", err, out, "rerun the same command with --force")
+    print(f"wrote {len(paths)} NWB file{'s' if len(paths) != 1 else ''} to {out}")
+    return EXIT_OK
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     import os
     import time
@@ -590,4 +707,5 @@ def _json(path: Path) -> dict:
 
 
 _COMMANDS = {"run": _run, "validate": _validate, "list": _list, "params": _params, "info": _info,
-             "analyze": _analyze, "reproduce": _reproduce}
+             "analyze": _analyze, "compare": _compare, "export": _export,
+             "reproduce": _reproduce}
