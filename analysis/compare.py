@@ -66,7 +66,7 @@ from hcvstr.params import _check_value, _expected
 
 from . import stats
 from .data import MissingData, check_dataset, open_result, protocol_key
-from .findings import scorecard
+from .findings import Finding, scorecard
 from .measures import VTE_THRESHOLD, trial_table
 
 __all__ = [
@@ -233,8 +233,11 @@ def _trials(ds: xr.Dataset, name: str, p: CompareParams) -> pd.DataFrame:
     except MissingData as err:
         raise ConfigError(f"{name}: {err}") from None
     if "zidphi" not in t or not np.isfinite(t["zidphi"].to_numpy(float)).any():
+        hint = ("check the session file's zones.choice_point polygon against the positions "
+                "(same units and coordinates) and reimport" if _source_of(ds) == "tracking"
+                else _hint_record(ds))
         raise ConfigError(f"{name}: no behavioural VTE (no zIdPhi on any trial: no paths "
-                          f"through the choice point); {_hint_record(ds)}")
+                          f"through the choice point); {hint}")
     return t
 
 
@@ -466,8 +469,8 @@ def _simulation_table(sim: Mapping[tuple[str, str], np.ndarray]) -> pd.DataFrame
 
 
 def compare(rats: xr.Dataset | str | Path, model: xr.Dataset | str | Path, *,
-            params: CompareParams | None = None, names: Mapping[str, str] | None = None
-            ) -> Comparison:
+            params: CompareParams | None = None, names: Mapping[str, str] | None = None,
+            findings: Sequence[Finding] | None = None) -> Comparison:
     """Compare a lab cohort with a model run: contrasts, equivalence, simulation, scorecards.
 
     Parameters
@@ -481,6 +484,9 @@ def compare(rats: xr.Dataset | str | Path, model: xr.Dataset | str | Path, *,
     names : mapping, optional
         ``{"rats": ..., "model": ...}`` labels for messages and the report (default: the file
         names, or "rats" / "model").
+    findings : sequence of Finding, optional
+        The findings scored on each source (default: :func:`~hcvstr.analysis.findings.
+        load_findings`, the shipped ``analysis/findings.toml``; ``()`` scores none).
 
     Returns
     -------
@@ -544,7 +550,7 @@ def compare(rats: xr.Dataset | str | Path, model: xr.Dataset | str | Path, *,
     per_subj = pd.concat(effects, ignore_index=True)[
         ["source", "contrast", "group", "subject", "first", "second", "effect", "n_first",
          "n_second"]]
-    cards = _scorecards(ds, trials)
+    cards = _scorecards(ds, trials, findings)
     return Comparison(params=p, names=nm, trials=trials, per_subject=per_subj,
                       contrasts=contrasts, models=models, simulation=sim, scorecards=cards,
                       datasets=ds, seconds=time.perf_counter() - started)
@@ -631,13 +637,13 @@ def _trial_model(c: Contrast, g: str, trials) -> pd.DataFrame | None:
     return fit
 
 
-def _scorecards(ds, trials) -> pd.DataFrame:
+def _scorecards(ds, trials, findings) -> pd.DataFrame:
     """The findings on each source, one row per finding, each side's columns prefixed."""
     keep = ["estimate", "ci_low", "ci_high", "p_adjusted", "reproduced", "note"]
     cards = {}
     for s in SOURCES:
         try:
-            cards[s] = scorecard(ds[s], trials=trials[s])
+            cards[s] = scorecard(ds[s], trials=trials[s], findings=findings)
         except MissingData:
             cards[s] = pd.DataFrame(columns=["id", "claim", "contrast", *keep])
     base = pd.concat([cards[s][["id", "claim", "contrast"]] for s in SOURCES]).drop_duplicates("id")

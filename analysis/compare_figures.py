@@ -270,16 +270,33 @@ def forest(contrasts: pd.DataFrame, *, margin: float, ax: Sequence[Axes] | None 
     return fig, axes
 
 
-def _path_pick(ds: xr.Dataset, t: pd.DataFrame, quantile: float = 0.9) -> tuple[int, int, float]:
-    """(subject position, recorded position, zIdPhi) of the trial nearest the quantile."""
-    rec = {int(e): i for i, e in enumerate(ds["recorded"].values.astype(int))}
-    d = t[np.isfinite(t["zidphi"].to_numpy(float)) & t["episode"].isin(list(rec))]
+def _path_pick(ds: xr.Dataset, t: pd.DataFrame, episodes: Sequence[int] | None = None,
+               quantile: float = 0.9) -> tuple[int, int, float]:
+    """(subject position, episode, zIdPhi) of the trial whose zIdPhi is nearest the quantile."""
+    d = t[np.isfinite(t["zidphi"].to_numpy(float))]
+    if episodes is not None:
+        d = d[d["episode"].isin(list(episodes))]
     if d.empty:
-        raise MissingData("no recorded path with zIdPhi")
+        raise MissingData("no path with zIdPhi to draw")
     target = float(np.quantile(d["zidphi"], quantile))
     r = d.iloc[int(np.argmin(np.abs(d["zidphi"].to_numpy(float) - target)))]
     subj = int(np.nonzero(ds["subject"].values.astype(int) == int(r["subject"]))[0][0])
-    return subj, rec[int(r["episode"])], float(r["zidphi"])
+    return subj, int(r["episode"]), float(r["zidphi"])
+
+
+def _tracked_path(ds: xr.Dataset, subj: int, episode: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tracked samples (cm) of one trial of a dataset of ``hcvstr import``, and in-zone."""
+    e = int(np.nonzero(ds["episode"].values.astype(int) == episode)[0][0])
+    start = float(ds["trial_start"].values[subj, e])
+    stop = float(ds["trial_stop"].values[subj, e])
+    tt = ds["track_t"].values
+    sel = (ds["track_subject"].values.astype(int) == subj) & (tt >= start) & (tt <= stop)
+    if "track_session" in ds and "session" in ds:
+        sel &= ds["track_session"].values.astype(int) == int(ds["session"].values[subj, e])
+    inside = (ds["track_in_zone"].values[sel].astype(bool) if "track_in_zone" in ds
+              else np.zeros(int(sel.sum()), bool))
+    return ds["track_x"].values[sel], ds["track_y"].values[sel], inside
 
 
 def _revisit_offsets(x: np.ndarray, y: np.ndarray, step: float = 0.12
@@ -298,9 +315,10 @@ def choice_paths(datasets: Mapping[str, xr.Dataset], trials: Mapping[str, pd.Dat
                  ) -> tuple[Figure, list[Axes]]:
     """One choice-point pass from each source, in the dataset's own units.
 
-    For each source the recorded trial nearest the 90th percentile of its zIdPhi is drawn (a
-    clear VTE pass). A grid path is drawn on its maze with the choice-point zone samples marked;
-    a tracked path in its units (``traj_x.units``, e.g. cm).
+    For each source the trial whose zIdPhi is nearest the source's 90th percentile is drawn (a
+    clear VTE pass): a model's grid path on its maze (cells; a revisit is shifted slightly so
+    a turn back shows), a tracked rat's samples in cm (``track_x``, ``track_y`` of a dataset
+    of ``hcvstr import``); the samples in the choice-point zone are dots.
     """
     sources = [s for s in SOURCE_COLOURS if s in datasets]
     with F.print_style():
@@ -312,35 +330,31 @@ def choice_paths(datasets: Mapping[str, xr.Dataset], trials: Mapping[str, pd.Dat
             fig, _ = F._new(axes, fig, None)
         for a, s in zip(axes, sources, strict=False):
             ds = datasets[s]
-            if not has_trajectories(ds):
-                raise MissingData(f"{s}: no recorded paths to draw")
-            subj, rec, z = _path_pick(ds, trials[s])
-            units = str(ds["traj_x"].attrs.get("units", "1"))
-            grid = units in ("1", "", "cells")
-            world = None
-            if grid:
-                try:
-                    world = world_of(ds)
-                except MissingData:
-                    world = None
-            x, y = trajectory(ds, subj, rec, world)
             colour = SOURCE_COLOURS[s]
-            if world is not None:
+            if "track_x" in ds and "trial_start" in ds:
+                subj, episode, z = _path_pick(ds, trials[s])
+                x, y, inside = _tracked_path(ds, subj, episode)
+                a.plot(x, y, "-", color=colour, lw=0.9)
+                a.plot(x[inside], y[inside], ".", color=colour, ms=2.5,
+                       label="in the choice-point zone")
+                a.set_aspect("equal")
+                a.set_xlabel("x (cm)")
+                a.set_ylabel("y (cm)")
+                a.invert_yaxis()
+            elif has_trajectories(ds):
+                rec = {int(e): i for i, e in enumerate(ds["recorded"].values.astype(int))}
+                subj, episode, z = _path_pick(ds, trials[s], list(rec))
+                world = world_of(ds)
+                x, y = trajectory(ds, subj, rec[episode], world)
                 F._draw_maze(a, world)
-                zone = choice_zone(world)
-                inside = zone[y.astype(int), x.astype(int)]
+                inside = choice_zone(world)[y.astype(int), x.astype(int)]
                 ox, oy = _revisit_offsets(x, y)
                 a.plot(ox, oy, "-", color=colour, lw=1.2, zorder=3)
                 a.plot(ox[inside], oy[inside], "o", color=colour, ms=3, zorder=4,
                        label="in the choice-point zone")
             else:
-                a.plot(x, y, "-", color=colour, lw=1.0)
-                a.set_aspect("equal")
-                a.set_xlabel(f"x ({units})")
-                a.set_ylabel(f"y ({units})")
-                a.invert_yaxis()
+                raise MissingData(f"{s}: no recorded paths to draw")
             g = str(ds["group"].values[subj])
-            episode = int(ds["recorded"].values[rec])
             a.set_title(f"{s}: {F.rat_name(g, ds['subject_in_group'].values[subj])}, trial "
                         f"{episode}, zIdPhi {z:.2f}", fontsize=7)
         F.panel_letters(axes)
