@@ -241,10 +241,23 @@ def _trials(ds: xr.Dataset, name: str, p: CompareParams) -> pd.DataFrame:
     return t
 
 
+#: Variables no step of a comparison reads: left out when a dataset is opened (the sweep
+#: branches are most of a recorded run's size; without them a 10 + 10 rat run with every trial
+#: recorded opens in a tenth of the time, and every ``ds[name]`` of the trial table is cheaper).
+NOT_READ = ("sweep_x", "sweep_y", "traj_depth", "traj_certainty", "traj_reward")
+
+
 def _open(item: xr.Dataset | str | Path, name: str) -> xr.Dataset:
     if isinstance(item, xr.Dataset):
-        return check_dataset(item, source=name)
-    return open_result(item)
+        return check_dataset(item.drop_vars([v for v in NOT_READ if v in item.variables]),
+                             source=name)
+    path = Path(item)
+    try:
+        with xr.open_dataset(path, engine="netcdf4", drop_variables=list(NOT_READ)) as opened:
+            ds = opened.load()
+    except Exception:  # not a file, not netCDF: open_result says so in one line
+        return open_result(path)
+    return check_dataset(ds, source=str(path))
 
 
 def _levels(t: pd.DataFrame, c: Contrast, group: str) -> set[str]:

@@ -154,3 +154,13 @@ def test_no_behavioural_vte_is_refused_with_the_record_hint(model):
 def test_the_contrasts_are_the_documented_ones():
     assert {k: (c.column, c.first, c.second) for k, c in CONTRASTS.items()} == {
         "discovery": ("trial_type", "pre", "post"), "switch": ("around_switch", "after", "before")}
+
+
+@pytest.mark.parametrize("module", ["hcvstr.analysis.compare", "hcvstr.analysis.export"])
+def test_docstring_examples(module):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(module)
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS, globs=dict(vars(mod)))
+    assert result.attempted > 0 and result.failed == 0
