@@ -11,7 +11,7 @@ from _shared import ROOT
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 OUTPUTS = {"own_maze_lesion.py": "my_plus_maze_learning.png",
            "analyse_dataset.py": "sweep_certainty.png", "gym_agents.py": "last_frame.npy",
-           "reversal_from_python.py": None}
+           "reversal_from_python.py": None, "compare_rats.py": "compare/report.md"}
 
 
 def test_every_example_is_listed():
