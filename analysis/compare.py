@@ -88,10 +88,11 @@ SOURCES = ("rats", "model")
 
 #: Default equivalence margin of "matches", in zIdPhi units (within-subject SDs of IdPhi): a
 #: difference of contrasts (model − rats) inside ±0.3 counts as equal. Ours: between Cohen's
-#: "small" (0.2) and "medium" (0.5) standardised effect, and about a quarter of a sham rat's
-#: pre − post contrast (≈ 1.1 in the synthetic Bett cohort, ``analysis.synthetic``); with 10 rats
-#: beside 20 model rats and a per-rat SD of the contrast of 0.3 the 90 % interval is ±0.18 wide,
-#: so a true difference of 0 is called "matches" and one of 0.6 "differs".
+#: "small" (0.2) and "medium" (0.5) standardised effect, and about a third of a sham rat's
+#: pre − post contrast in the model (0.97, ``bett2012_spatial_reversal``, 300 trials). A model
+#: rat's contrast has an SD of 0.10–0.17 across rats there, so 10 rats beside 10 model rats give
+#: a 90 % interval about ±0.1 wide: a true difference of 0 is called "matches", one of 0.6
+#: "differs" (``docs/real-data-compare.md``).
 EQUIVALENCE_MARGIN = 0.3
 
 

@@ -7,6 +7,8 @@ found the reward's place than after (zIdPhi pre − post ≈ 1.1 within-rat SD);
 fewer before than after (≈ −1.0).
 """
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -164,3 +166,13 @@ def test_docstring_examples(module):
     mod = importlib.import_module(module)
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS, globs=dict(vars(mod)))
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_the_docs_list_every_parameter(root):
+    from hcvstr.analysis.compare import CompareParams
+    from hcvstr.analysis.export import ExportParams
+
+    text = (root / "docs" / "real-data-compare.md").read_text(encoding="utf-8")
+    for cls in (CompareParams, ExportParams):
+        for f in dataclasses.fields(cls):
+            assert f"| `{f.name}` |" in text, f"{cls.__name__}.{f.name} not in the docs table"
