@@ -271,15 +271,24 @@ def forest(contrasts: pd.DataFrame, *, margin: float, ax: Sequence[Axes] | None 
 
 
 def _path_pick(ds: xr.Dataset, t: pd.DataFrame, episodes: Sequence[int] | None = None,
-               quantile: float = 0.9) -> tuple[int, int, float]:
-    """(subject position, episode, zIdPhi) of the trial whose zIdPhi is nearest the quantile."""
+               quantile: float = 0.9, nearest: int = 10) -> tuple[int, int, float]:
+    """(subject position, episode, zIdPhi) of a clear VTE pass to draw.
+
+    Among the ``nearest`` trials whose zIdPhi is closest to the ``quantile`` of the source's
+    zIdPhi, the one with the fewest steps (or the shortest path): a pass with a high zIdPhi
+    that a reader can follow.
+    """
     d = t[np.isfinite(t["zidphi"].to_numpy(float))]
     if episodes is not None:
         d = d[d["episode"].isin(list(episodes))]
     if d.empty:
         raise MissingData("no path with zIdPhi to draw")
     target = float(np.quantile(d["zidphi"], quantile))
-    r = d.iloc[int(np.argmin(np.abs(d["zidphi"].to_numpy(float) - target)))]
+    near = d.iloc[np.argsort(np.abs(d["zidphi"].to_numpy(float) - target), kind="stable")
+                  [:nearest]]
+    length = next((c for c in ("steps", "path_length") if c in near
+                   and np.isfinite(near[c].to_numpy(float)).all()), None)
+    r = near.iloc[int(np.argmin(near[length].to_numpy(float)))] if length else near.iloc[0]
     subj = int(np.nonzero(ds["subject"].values.astype(int) == int(r["subject"]))[0][0])
     return subj, int(r["episode"]), float(r["zidphi"])
 
@@ -299,14 +308,18 @@ def _tracked_path(ds: xr.Dataset, subj: int, episode: int
     return ds["track_x"].values[sel], ds["track_y"].values[sel], inside
 
 
-def _revisit_offsets(x: np.ndarray, y: np.ndarray, step: float = 0.12
+def _revisit_offsets(x: np.ndarray, y: np.ndarray, step: float = 0.1, most: int = 3
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Shift each revisit of a cell by ``step`` (diagonally), so a turn back stays visible."""
+    """Revisits of a cell shifted diagonally, so that a turn back stays visible.
+
+    The k-th revisit moves by ``min(k, most) · step`` cells: the path stays in its corridor.
+    """
     seen: dict[tuple[float, float], int] = {}
     k = np.empty(len(x))
     for i, cell in enumerate(zip(x.tolist(), y.tolist(), strict=True)):
         k[i] = seen.get(cell, 0)
         seen[cell] = int(k[i]) + 1
+    k = np.minimum(k, most)
     return x + step * k, y + step * k
 
 
@@ -337,6 +350,9 @@ def choice_paths(datasets: Mapping[str, xr.Dataset], trials: Mapping[str, pd.Dat
                 a.plot(x, y, "-", color=colour, lw=0.9)
                 a.plot(x[inside], y[inside], ".", color=colour, ms=2.5,
                        label="in the choice-point zone")
+                half = 0.55 * max(np.ptp(x), np.ptp(y), 1.0)
+                a.set_xlim(np.mean([x.min(), x.max()]) - half, np.mean([x.min(), x.max()]) + half)
+                a.set_ylim(np.mean([y.min(), y.max()]) - half, np.mean([y.min(), y.max()]) + half)
                 a.set_aspect("equal")
                 a.set_xlabel("x (cm)")
                 a.set_ylabel("y (cm)")
@@ -357,7 +373,6 @@ def choice_paths(datasets: Mapping[str, xr.Dataset], trials: Mapping[str, pd.Dat
             g = str(ds["group"].values[subj])
             a.set_title(f"{s}: {F.rat_name(g, ds['subject_in_group'].values[subj])}, trial "
                         f"{episode}, zIdPhi {z:.2f}", fontsize=7)
-        F.panel_letters(axes)
     return fig, axes
 
 
