@@ -433,7 +433,9 @@ class Comparison:
         """One line per contrast × group: the verdict with the difference and its intervals."""
         lines = []
         for r in self.contrasts.itertuples():
-            lines.append(f"{r.contrast} ({r.group}): {r.verdict} — " + _difference_text(r))
+            text = _difference_text(r)
+            lines.append(f"{r.contrast} ({r.group}): "
+                         + (text if r.verdict == stats.NOT_ESTIMABLE else f"{r.verdict} — {text}"))
         return lines
 
     def write(self, out_dir: str | Path, *, progress: Callable[[str], None] | None = None
@@ -708,6 +710,18 @@ def _cell(text: object) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
+def _group_lines(t: Mapping[str, pd.DataFrame]) -> list[str]:
+    """The groups compared, and those of one source only (left out)."""
+    names = {s: list(pd.unique(t[s]["group"])) for s in SOURCES}
+    common = [g for g in names["rats"] if g in names["model"]]
+    out = [f"Groups compared (by name): {', '.join(common)}."]
+    for s in SOURCES:
+        alone = [g for g in names[s] if g not in common]
+        if alone:
+            out[0] += f" Only in the {s}, left out: {', '.join(alone)}."
+    return out
+
+
 def _markdown(c: Comparison, made: Sequence[tuple[str, str, str]],
               skipped: Sequence[tuple[str, str]]) -> str:
     p = c.params
@@ -725,6 +739,7 @@ def _markdown(c: Comparison, made: Sequence[tuple[str, str, str]],
              f"when zIdPhi > {p.vte_threshold:g}, choice-point zone radius {p.zone_radius} "
              f"(grid paths), {p.switch_window} trials on each side of a switch. All parameters: "
              "[tables/parameters.csv](tables/parameters.csv).", "",
+             *_group_lines(t), "",
              "## Does the model match the rats?", "",
              f"Each subject's contrast of zIdPhi (zIdPhi is centred within {p.z_within}, so only "
              "within-subject contrasts can differ between the sources). **matches**: the TOST "
