@@ -134,3 +134,47 @@ def test_figures_draw_on_axes_given_and_return_them(files):
     f5, _ = compare_figures.vte_since_switch(both, rng=np.random.default_rng(1), n_cohorts=50)
     band = [np.asarray(f.axes[0].collections[0].get_paths()[0].vertices) for f in (f4, f5)]
     assert np.array_equal(*band)
+
+
+def _tracked(ds):
+    """A synthetic dataset dressed as one of ``hcvstr import``: samples in cm on ``sample``."""
+    ds = ds.copy()
+    ds.attrs["source"] = "tracking"
+    n_s, n_e = ds.sizes["subject"], ds.sizes["episode"]
+    start = np.arange(n_e, dtype=float)[None, :].repeat(n_s, 0) * 10.0
+    ds["trial_start"] = (("subject", "episode"), start)
+    ds["trial_stop"] = (("subject", "episode"), start + 5.0)
+    t = np.arange(0.0, n_e * 10.0, 0.5)
+    subj = np.repeat(np.arange(n_s), t.size)
+    tt = np.tile(t, n_s)
+    ds["track_subject"] = ("sample", subj)
+    ds["track_t"] = ("sample", tt)
+    ds["track_x"] = ("sample", 50.0 + 3.0 * np.sin(tt))
+    ds["track_y"] = ("sample", 100.0 - 4.0 * (tt % 10.0))
+    ds["track_in_zone"] = ("sample", (tt % 10.0 > 2.0) & (tt % 10.0 < 3.0))
+    return ds
+
+
+def test_a_tracked_rat_is_drawn_in_cm_beside_the_model(files):
+    from hcvstr.analysis.data import open_result
+
+    rats, model = _tracked(open_result(files["rats"])), open_result(files["model"])
+    c = compare(rats, model, findings=())
+    fig, axes = compare_figures.choice_paths(c.datasets, c.trials)
+    assert axes[0].get_xlabel() == "x (cm)" and axes[0].get_title().startswith("rats: ")
+    line = axes[0].lines[0]
+    subj, episode, _ = compare_figures._path_pick(rats, c.trials["rats"])
+    # the samples of that trial only: 0.5 s apart over its 5 s (t = 10·episode … +5)
+    assert len(line.get_xdata()) == 11
+    assert np.allclose(line.get_ydata(), 100.0 - 4.0 * np.arange(0, 5.5, 0.5))
+    assert axes[1].get_title().startswith("model: ")
+
+
+def test_a_tracked_dataset_without_zidphi_points_at_the_zone(files):
+    from hcvstr.analysis.data import open_result
+
+    from hcvstr import ConfigError
+
+    rats = _tracked(open_result(files["norec"]))
+    with pytest.raises(ConfigError, match="no behavioural VTE .*zones.choice_point polygon"):
+        compare(rats, files["model"], names={"rats": "rats.nc"}, findings=())
