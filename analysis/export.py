@@ -46,7 +46,7 @@ import xarray as xr
 from hcvstr import ConfigError
 from hcvstr.params import _check_value, _expected
 
-from .data import MissingData, has_trajectories, open_result, world_of
+from .data import MissingData, check_dataset, has_trajectories, open_result, world_of
 from .measures import _plain, choice_zone, trajectory
 
 __all__ = ["ExportParams", "export_nwb", "position_series", "trial_times", "choice_point_passes",
@@ -164,6 +164,22 @@ def choice_point_passes(inside: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(min(b, len(inside) - 1))) for a, b in zip(starts, ends, strict=True)]
 
 
+#: Variables the export does not read: left out when the run is opened (the sweep branches
+#: are most of a recorded run's size).
+NOT_READ = ("sweep_x", "sweep_y", "traj_depth", "traj_certainty", "traj_reward")
+
+
+def _open(run: xr.Dataset | str | Path) -> xr.Dataset:
+    if isinstance(run, xr.Dataset):
+        return open_result(run)
+    try:
+        with xr.open_dataset(Path(run), engine="netcdf4", drop_variables=list(NOT_READ)) as o:
+            ds = o.load()
+    except Exception:  # not a file, not netCDF: open_result says so in one line
+        return open_result(run)
+    return check_dataset(ds, source=str(run))
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", str(text)).strip("-") or "run"
 
@@ -202,7 +218,7 @@ def export_nwb(run: xr.Dataset | str | Path, out_dir: str | Path, *,
     """
     p = params or ExportParams()
     name = str(run) if isinstance(run, (str, Path)) else "dataset"
-    ds = open_result(run)
+    ds = _open(run)
     if not has_trajectories(ds):
         n = ds.sizes["episode"]
         raise ConfigError(f"{name}: no trajectories recorded, so no positions to export; record "
