@@ -31,6 +31,7 @@ import xarray as xr
 from hcvstr import GridWorld
 from hcvstr.worlds import DX, DY
 
+from . import vte
 from .data import HINT_RECORD, MissingData, has_trajectories, protocol_of, world_of
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "choice_zone",
     "trajectory",
     "behavioural_vte",
+    "is_tracked",
     "zscore_within",
     "phase_info",
     "label_blocks",
@@ -93,9 +95,11 @@ def per_trial(ds: xr.Dataset) -> pd.DataFrame:
         if set(var.dims) == {"subject", "episode"}:
             cols[name] = _plain(var.transpose("subject", "episode").values.reshape(-1))
     df = pd.DataFrame(cols)
-    for name in ("reached_goal", "correct"):
+    for name in ("reached_goal", "correct", "trial_present"):
         if name in df:
             df[name] = df[name].astype(bool)
+    if "trial_present" in df:      # tracked rats with fewer trials than the longest session
+        df = df[df.pop("trial_present")].reset_index(drop=True)
     return df
 
 
@@ -304,55 +308,130 @@ def zscore_within(values: pd.Series, by: Sequence[pd.Series] | pd.Series) -> pd.
     return z.where(~((sd == 0) | sd.isna()) | values.isna(), 0.0)
 
 
-def behavioural_vte(ds: xr.Dataset, *, zone_radius: int = 1, within: str = "subject",
-                    threshold: float = VTE_THRESHOLD) -> pd.DataFrame:
-    """IdPhi, zIdPhi and the VTE call for every recorded trial.
+def is_tracked(ds: xr.Dataset) -> bool:
+    """Whether the dataset holds tracked rats (``source = "tracking"``), not simulated ones."""
+    return str(ds.attrs.get("source", "")).strip().lower() == "tracking"
+
+
+def behavioural_vte(ds: xr.Dataset, *, zone_radius: int = 1, within: str | None = None,
+                    threshold: float | None = None,
+                    params: vte.IdPhiParams | None = None) -> pd.DataFrame:
+    """IdPhi, zIdPhi and the VTE call for every trial with a path, tracked or simulated.
+
+    One definition for both sources (:mod:`hcvstr.analysis.vte`): the adaptive-window velocity,
+    the heading, |dΦ/dt| summed over the first choice-point pass with a speed gate. A tracked
+    dataset (``source = "tracking"``) gives every trial's samples in cm and its zones as
+    imported; a simulated one gives its recorded grid paths, which :func:`vte.grid_samples` turns
+    into paths in cm at the nominal step time, cell size and frame rate, with the zone of
+    :func:`choice_zone` and the named places as the arms.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        A dataset with recorded trajectories (``[record]`` in the protocol) and its protocol.
+        A tracked dataset, or a simulated one with recorded trajectories and its protocol.
     zone_radius : int, default=1
-        Radius of the choice-point zone around each choice cell (:func:`choice_zone`).
-    within : {"subject", "session"}, default="subject"
-        Z-score IdPhi within each subject, or within each session (subject × phase).
-    threshold : float, default=0.25
-        A trial is a behavioural VTE trial when zIdPhi > threshold.
+        Simulated data: radius of the choice-point zone around each choice cell.
+    within : {"subject", "session"}, optional
+        Z-score IdPhi within each subject, or within each session (tracked: the subject's
+        recording session; simulated: subject × phase). Default: the dataset's
+        ``idphi_z_within`` attribute (tracked data: the session file's), else ``"subject"``.
+    threshold : float, optional
+        A trial is a behavioural VTE trial when zIdPhi > threshold (default: the dataset's
+        ``idphi_threshold``, else 0.25).
+    params : IdPhiParams, optional
+        Every other choice (default: those stored in the dataset, else the defaults).
 
     Returns
     -------
     pandas.DataFrame
-        One row per subject × recorded episode: ``subject``, ``episode``, ``idphi`` (radians;
-        NaN when the zone was not entered), ``zidphi``, ``vte_behav`` (bool).
+        One row per subject × trial with a path: ``subject``, ``episode``, ``idphi`` (rad; NaN
+        when the zone was not entered), ``zidphi``, ``vte_behav`` (bool).
 
     Raises
     ------
     MissingData
-        Without recorded trajectories, or without the protocol's layout.
+        Simulated data without recorded trajectories, or without the protocol's layout.
     """
-    if within not in ("subject", "session"):
-        raise ValueError(f"within: expected 'subject' or 'session', got {within!r} "
+    p = params or vte.params_of(ds.attrs)
+    p = vte.params_of({}, **{**_asdict(p), "z_within": within or p.z_within,
+                             "threshold": p.threshold if threshold is None else threshold})
+    if p.z_within not in ("subject", "session"):
+        raise ValueError(f"within: expected 'subject' or 'session', got {p.z_within!r} "
                          "(e.g. behavioural_vte(ds, within='session'))")
+    if is_tracked(ds):
+        out = _tracked_idphi(ds, p)
+        if p.z_within == "session":
+            sess = ds["session"].transpose("subject", "episode").values
+            by = [out["subject"], pd.Series(sess[out["subject"].to_numpy(),
+                                                 out["episode"].to_numpy()], index=out.index)]
+        else:
+            by = out["subject"]
+    else:
+        out = _model_idphi(ds, zone_radius, p)
+        if p.z_within == "session":
+            phases = _plain(ds["phase"].values)
+            by = [out["subject"], pd.Series(phases[out["episode"].to_numpy()], index=out.index)]
+        else:
+            by = out["subject"]
+    out["zidphi"] = zscore_within(out["idphi"], by)
+    out["vte_behav"] = out["zidphi"] > p.threshold
+    return out
+
+
+def _asdict(p: vte.IdPhiParams) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return asdict(p)
+
+
+def _model_idphi(ds: xr.Dataset, zone_radius: int, p: vte.IdPhiParams) -> pd.DataFrame:
     if not has_trajectories(ds):
         raise MissingData(f"no trajectories recorded, so no IdPhi: {HINT_RECORD}")
     world = world_of(ds)
     zone = choice_zone(world, zone_radius)
+    place = np.zeros_like(zone)
+    for cx, cy in world.layout.places.values():
+        place[int(cy), int(cx)] = True
     rec = ds["recorded"].values.astype(int)
     rows = []
     for s in range(ds.sizes["subject"]):
         for r, episode in enumerate(rec):
             x, y = trajectory(ds, s, r, world)
-            value = idphi(x, y, zone) if x.size else float("nan")
+            value = float("nan")
+            if x.size >= 2:
+                t, px, py, cell = vte.grid_samples(np.stack([x, y], axis=1), p)
+                cx = np.clip(cell[:, 0], 0, zone.shape[1] - 1)
+                cy = np.clip(cell[:, 1], 0, zone.shape[0] - 1)
+                value = vte.idphi_of_pass(t, px, py, zone[cy, cx], place[cy, cx], p)[0]
             rows.append((int(ds["subject"].values[s]), int(episode), value))
+    return pd.DataFrame(rows, columns=["subject", "episode", "idphi"])
+
+
+def _tracked_idphi(ds: xr.Dataset, p: vte.IdPhiParams) -> pd.DataFrame:
+    subj = ds["track_subject"].values
+    sess = ds["track_session"].values
+    t_all, x_all, y_all = (ds[k].values for k in ("track_t", "track_x", "track_y"))
+    zone_all, arm_all = ds["track_in_zone"].values.astype(bool), ds["track_arm"].values
+    start = ds["trial_start"].transpose("subject", "episode").values
+    stop = ds["trial_stop"].transpose("subject", "episode").values
+    session = ds["session"].transpose("subject", "episode").values
+    present = ds["trial_present"].transpose("subject", "episode").values.astype(bool)
+    subjects = ds["subject"].values.astype(int)
+    key = subj.astype(np.int64) * 1_000_000 + sess.astype(np.int64)
+    change = np.flatnonzero(np.diff(key)) + 1
+    bounds = np.concatenate([[0], change, [key.size]])
+    rows: list[tuple[int, int, float]] = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        s, k = int(subj[a]), int(sess[a])
+        episodes = np.flatnonzero(present[s] & (session[s] == k))
+        if episodes.size == 0:
+            continue
+        values = vte.idphi_trials(t_all[a:b], x_all[a:b], y_all[a:b], zone_all[a:b],
+                                  arm_all[a:b] >= 0, start[s, episodes], stop[s, episodes], p)[0]
+        rows.extend((int(subjects[s]), int(e), float(v))
+                    for e, v in zip(episodes, values, strict=True))
     out = pd.DataFrame(rows, columns=["subject", "episode", "idphi"])
-    if within == "session":
-        phases = _plain(ds["phase"].values)
-        by = [out["subject"], pd.Series(phases[out["episode"].to_numpy()], index=out.index)]
-    else:
-        by = out["subject"]
-    out["zidphi"] = zscore_within(out["idphi"], by)
-    out["vte_behav"] = out["zidphi"] > threshold
-    return out
+    return out.sort_values(["subject", "episode"]).reset_index(drop=True)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -478,8 +557,8 @@ def label_switches(trials: pd.DataFrame, *, window: int = 10) -> pd.DataFrame:
     return df
 
 
-def trial_table(ds: xr.Dataset, *, zone_radius: int = 1, z_within: str = "subject",
-                vte_threshold: float = VTE_THRESHOLD, switch_window: int = 10) -> pd.DataFrame:
+def trial_table(ds: xr.Dataset, *, zone_radius: int = 1, z_within: str | None = None,
+                vte_threshold: float | None = None, switch_window: int = 10) -> pd.DataFrame:
     """One tidy row per trial: the dataset's variables, the VTE measures and the trial labels.
 
     Parameters
@@ -488,10 +567,10 @@ def trial_table(ds: xr.Dataset, *, zone_radius: int = 1, z_within: str = "subjec
         A dataset following ``docs/datasets.md``.
     zone_radius : int, default=1
         Choice-point zone radius for IdPhi (:func:`choice_zone`).
-    z_within : {"subject", "session"}, default="subject"
-        Z-scoring of IdPhi (:func:`behavioural_vte`).
-    vte_threshold : float, default=0.25
-        zIdPhi threshold of a behavioural VTE trial.
+    z_within : {"subject", "session"}, optional
+        Z-scoring of IdPhi (:func:`behavioural_vte`; default: the dataset's, else "subject").
+    vte_threshold : float, optional
+        zIdPhi threshold of a behavioural VTE trial (default: the dataset's, else 0.25).
     switch_window : int, default=10
         Trials on each side of a goal switch (:func:`label_switches`).
 
@@ -500,8 +579,10 @@ def trial_table(ds: xr.Dataset, *, zone_radius: int = 1, z_within: str = "subjec
     pandas.DataFrame
         The columns of :func:`per_trial`, :func:`deliberation`, :func:`label_blocks` and
         :func:`label_switches`, plus ``n_choices`` (per phase, :func:`phase_info`), ``vte`` (the
-        internal VTE count of the trial, ``vte_count``), ``vte_trial`` (at least one deliberation)
-        and, for recorded trials (NaN elsewhere), ``idphi``, ``zidphi``, ``vte_behav``; the maze-
+        internal VTE count of the trial, ``vte_count``; on tracked rats, which have no internal
+        count, the behavioural call ``vte_behav`` as 0 / 1), ``vte_trial`` (at least one
+        deliberation; tracked: ``vte_behav``) and, for recorded trials (NaN elsewhere),
+        ``idphi``, ``zidphi``, ``vte_behav``; the maze-
         learning columns of :mod:`~hcvstr.analysis.routes` when the dataset has their data
         (``r_goal``, ``rewarded``, ``trials_since_reward``; ``alley_entries``,
         ``alleys_entered`` when the layout marks ``C`` cells; on recorded trials of a maze with a
@@ -528,6 +609,15 @@ def trial_table(ds: xr.Dataset, *, zone_radius: int = 1, z_within: str = "subjec
     df = df.merge(beh, on=["subject", "episode"], how="left")
     df["idphi"] = df["idphi"].astype(float)
     df["zidphi"] = df["zidphi"].astype(float)
+    if is_tracked(ds):
+        # A rat has no internal deliberation count: "vte" is the behavioural call (zIdPhi >
+        # threshold) as 0 / 1, so every finding that reads "vte" runs unchanged on rats.
+        call = df["vte_behav"].fillna(False).astype(bool)
+        df["vte"] = np.where(df["zidphi"].notna(), call.astype(float), np.nan)
+        df["vte_trial"] = call
+        for name in ("n_decisions", "n_deliberations"):
+            df[name] = np.nan
+        return df
     return _maze_learning(ds, df)
 
 

@@ -74,10 +74,14 @@ def test_trajectory_recovers_the_final_cell():
 
 
 def test_zidphi_within_subject_and_threshold():
-    # IdPhi 2π, 0, 4π: mean 2π, SD (ddof 1) 2π, so zIdPhi 0, -1, 1; only the last > 0.25.
+    # The grid paths sampled at 30 Hz (hcvstr.analysis.vte.grid_samples): each reversal in the
+    # pass scores 0.75π (the samples under the speed gate, where the windowed velocity passes
+    # through zero, add nothing), so two and four reversals score 1.5π and 3π, the straight run
+    # 0 (its quarter turn toward A comes after the pass). zIdPhi is then 0, -1, 1 as for any
+    # IdPhi in the ratio 1 : 0 : 2; only the last > 0.25.
     b = M.behavioural_vte(turn_back_dataset())
-    assert np.allclose(b["idphi"], [2 * PI, 0, 4 * PI])
-    assert np.allclose(b["zidphi"], [0, -1, 1])
+    assert np.allclose(b["idphi"], [1.5 * PI, 0, 3 * PI], rtol=0.01)
+    assert np.allclose(b["zidphi"], [0, -1, 1], atol=2e-3)
     assert b["vte_behav"].tolist() == [False, False, True]
     # A threshold below -1 makes every trial a VTE trial.
     assert M.behavioural_vte(turn_back_dataset(), threshold=-2)["vte_behav"].all()
