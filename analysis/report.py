@@ -33,7 +33,7 @@ from . import figures, stats
 from .anomalies import Anomaly, find_anomalies
 from .data import HINT_GROUPS, HINT_SWITCH, MissingData, open_result, protocol_of, world_of
 from .findings import counted, scorecard
-from .measures import phase_spans, trial_table
+from .measures import is_tracked, phase_spans, trial_table
 
 __all__ = ["ReportResult", "write_report"]
 
@@ -171,9 +171,17 @@ def _step_vte(ds, t, r: _Report) -> str:
                           f"post-discovery contrast: {HINT_SWITCH}")
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="trial_type")
     return r.figure(fig, "vte_by_group", "VTE before and after discovery",
-                    "VTE decisions per trial (choice-point decisions whose certainty after depth "
-                    "1 was below threshold), pre- vs post-discovery within each reward block; "
+                    f"{_vte_words(ds)}, pre- vs post-discovery within each reward block; "
                     "bars: mean over rats (95 % bootstrap CI), points: rats.")
+
+
+def _vte_words(ds) -> str:
+    """What the trial table's ``vte`` is, for captions: the model's count or the rats' call."""
+    if is_tracked(ds):
+        return (f"Share of VTE trials (zIdPhi > {ds.attrs.get('idphi_threshold', 0.25):g}: the "
+                "behavioural call on the tracked path; tracked rats have no internal count)")
+    return ("VTE decisions per trial (choice-point decisions whose certainty after depth 1 was "
+            "below threshold)")
 
 
 def _need_switch(t: pd.DataFrame) -> None:
@@ -186,7 +194,7 @@ def _step_vte_switch(ds, t, r: _Report) -> str:
     _need_switch(t)
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="around_switch")
     return r.figure(fig, "vte_around_switch", "VTE around goal switches",
-                    "VTE decisions per trial in the 10 trials before and after each goal switch; "
+                    f"{_vte_words(ds)} in the 10 trials before and after each goal switch; "
                     "bars: mean over rats (95 % bootstrap CI), points: rats.")
 
 
@@ -398,6 +406,18 @@ def _header(ds: xr.Dataset, t: pd.DataFrame, source: Path) -> list[str]:
     lines = [f"# Report: {name}", ""]
     if proto.get("description"):
         lines += [str(proto["description"]).strip(), ""]
+    if is_tracked(ds):
+        lines += [f"Dataset `{source.name}` · tracked rats imported from "
+                  f"`{Path(str(ds.attrs.get('session_file', '?'))).name}` · hcvstr "
+                  f"{ds.attrs.get('hcvstr_version', '?')} · created {ds.attrs.get('created', '?')}",
+                  f"Groups: {groups} · {ds.sizes['episode']} trials · phases: {phases}", "",
+                  f"On tracked rats `vte` is the behavioural VTE call, zIdPhi > "
+                  f"{ds.attrs.get('idphi_threshold', 0.25):g} (IdPhi over the first "
+                  "choice-point pass, z-scored within each "
+                  f"{ds.attrs.get('idphi_z_within', 'subject')}; docs/analysis.md), as 0 / 1 per "
+                  "trial: a rat has no internal deliberation count. Every finding that reads "
+                  "`vte` reads that call.", ""]
+        return lines
     lines += [f"Dataset `{source.name}` · hcvstr {ds.attrs.get('hcvstr_version', '?')} · seed "
               f"{ds.attrs.get('root_seed', '?')} · created {ds.attrs.get('created', '?')}  ",
               f"Groups: {groups} · {ds.sizes['episode']} episodes · phases: {phases}", ""]

@@ -9,6 +9,7 @@
     hcvstr params [PRESET] [--markdown] [--presets]
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
+    hcvstr import SESSION.toml -o RATS.nc [--force]
     hcvstr reproduce huang2024|bett2012|tolman1930|all [-o DIR | --update-committed]
                      [--allow-dirty] [--check] [--jobs N] [--quick] [--force]
 
@@ -143,6 +144,15 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--force", action="store_true",
                      help="write into an existing report directory (its files are replaced)")
     ana.add_argument("--quiet", action="store_true", help="no progress messages")
+
+    imp = sub.add_parser("import", help="import tracked rats (a session file) to a dataset",
+                         description="Read the tracking and trial files a session file names "
+                                     "(CSV, DeepLabCut CSV, SLEAP, NWB) into a dataset of the "
+                                     "simulated runs' contract (source = tracking), with IdPhi "
+                                     "on the rats' paths. See docs/real-data.md.")
+    imp.add_argument("session", metavar="SESSION.toml", type=Path)
+    imp.add_argument("-o", "--output", metavar="RATS.nc", type=Path, required=True)
+    imp.add_argument("--force", action="store_true", help="overwrite an existing output")
 
     rep = sub.add_parser("reproduce", help="run, analyse and score a paper's shipped protocols",
                          description="Run a paper's shipped protocols at full size (each with "
@@ -414,7 +424,10 @@ def _info(args: argparse.Namespace) -> int:
     from .dataset import describe_result
 
     print(describe_result(args.result))
-    print("\n".join(_stored_parameter_lines(args.result)))
+    with xr.open_dataset(args.result, engine="netcdf4") as ds:
+        tracked = ds.attrs.get("source") == "tracking"
+    if not tracked:                 # tracked rats have no agent parameters
+        print("\n".join(_stored_parameter_lines(args.result)))
     try:
         from hcvstr.analysis.anomalies import find_anomalies
     except ImportError:  # the analysis layer is not installed: the summary alone
@@ -480,6 +493,32 @@ def _analyze(args: argparse.Namespace) -> int:
             print(f"report step failed: {step} ({err}); traceback in "
                   f"{args.output / 'errors.log'}", file=sys.stderr)
         return EXIT_FAILED
+    return EXIT_OK
+
+
+def _import(args: argparse.Namespace) -> int:
+    out = args.output
+    if out.exists() and not args.force:
+        raise ConfigError(f"{out}: exists; pass --force to overwrite it")
+    if out.suffix != ".nc":
+        raise ConfigError(f"{out}: expected a netCDF file name ending in .nc (e.g. -o rats.nc)")
+    from .cohort import check_writable
+
+    check_writable(out, "a netCDF file that can be created (e.g. -o rats.nc)")
+    try:
+        from hcvstr.analysis.tracking import import_sessions
+    except ImportError as err:
+        raise ConfigError(f"hcvstr import: the analysis layer is not available ({err})") from None
+    from .dataset import write_atomic
+
+    ds = import_sessions(args.session)          # every check before anything is written
+    try:
+        write_atomic(ds, out)
+    except OSError as err:
+        return _write_failed("import", err, out, "rerun the same command")
+    n_trials = int(ds["trial_present"].sum())
+    print(f"dataset written to {out} ({ds.sizes['subject']} subjects, {n_trials} trials, "
+          f"{ds.sizes['sample']} samples)")
     return EXIT_OK
 
 
@@ -590,4 +629,4 @@ def _json(path: Path) -> dict:
 
 
 _COMMANDS = {"run": _run, "validate": _validate, "list": _list, "params": _params, "info": _info,
-             "analyze": _analyze, "reproduce": _reproduce}
+             "analyze": _analyze, "import": _import, "reproduce": _reproduce}
