@@ -12,7 +12,13 @@ Builds on the dataset that ``hcvstr run`` writes (``docs/datasets.md``); documen
 - :mod:`hcvstr.analysis.report` — :func:`write_report`, behind ``hcvstr analyze``;
 - :mod:`hcvstr.analysis.anomalies` — warnings in words (rats that never reach the goal, chance
   accuracy, a baseline that never learned, learners and non-learners);
-- :mod:`hcvstr.analysis.synthetic` — small synthetic datasets with planted effects.
+- :mod:`hcvstr.analysis.synthetic` — small synthetic datasets with planted effects;
+- :mod:`hcvstr.analysis.vte` — IdPhi / zIdPhi on paths, one definition for tracked and model
+  rats (adaptive-window velocity, heading, speed gate, first choice-point pass);
+- :mod:`hcvstr.analysis.tracking` — :func:`~hcvstr.analysis.tracking.import_sessions`: a lab's
+  tracking (CSV, DeepLabCut CSV, SLEAP, NWB) and trial tables into a dataset
+  (``hcvstr import``);
+- :mod:`hcvstr.analysis.synthetic_lab` — a synthetic lab cohort written as a lab's files.
 
 Examples
 --------

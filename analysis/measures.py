@@ -201,10 +201,11 @@ def heading_changes(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def idphi(x: np.ndarray, y: np.ndarray, zone: np.ndarray) -> float:
-    """IdPhi: the summed absolute heading change while the path is in the choice-point zone.
+    """The grid count of heading changes in the choice-point zone (IdPhi before 0.3.0).
 
-    The discrete form of the Redish lab's ``sum(|dphi|)`` over a choice-point pass (Papale et al.
-    2012; ``zIdPhi.m``), on grid positions: one sample per step, headings from successive cells.
+    Not what :func:`trial_table` reports: ``idphi`` there is :mod:`hcvstr.analysis.vte`'s, the
+    one definition for tracked and model rats (:func:`behavioural_vte`). This is the discrete
+    sum of ``|dphi|`` over grid positions: one sample per step, headings from successive cells.
 
     Parameters
     ----------
