@@ -186,7 +186,7 @@ def make_lab_sessions(out_dir: str | Path, *, n_per_group: int = 10, n_trials: i
             for row in tr.itertuples():
                 x, y = lab_path(arm_of[row.choice], rat_rng, frame_rate=frame_rate,
                                 scan=row.scan)
-                n_gap = int(frame_rate)        # one second still at the start between trials
+                n_gap = int(frame_rate // 2)   # half a second still at the start between trials
                 gx = np.full(n_gap, x[0]) + rat_rng.normal(0, 0.15, n_gap)
                 gy = np.full(n_gap, y[0]) + rat_rng.normal(0, 0.15, n_gap)
                 seg_x, seg_y = np.concatenate([gx, x]), np.concatenate([gy, y])
@@ -216,8 +216,10 @@ def _write(out: Path, fmt: str, subject: str, group: str, t: np.ndarray, x: np.n
     lesion = "none" if group == "sham" else "hippocampus"
     head = (f'[[sessions]]\nsubject = "{subject}"\ngroup = "{group}"\nlesion = "{lesion}"\n')
     if fmt == "csv":
-        pd.DataFrame({"t": np.round(t, 6), "x": np.round(x, 4), "y": np.round(y, 4)}).to_csv(
-            out / f"{subject}.csv", index=False)
+        rows = (f"{a:.6f},{b:.4f},{c:.4f}" for a, b, c in zip(t.tolist(), x.tolist(),
+                                                               y.tolist(), strict=True))
+        (out / f"{subject}.csv").write_text("t,x,y\n" + "\n".join(rows) + "\n",
+                                            encoding="utf-8")
         trials.to_csv(out / f"{subject}_trials.csv", index=False)
         return head + f'tracking = "{subject}.csv"\ntrials = "{subject}_trials.csv"\n'
     if fmt == "dlc":

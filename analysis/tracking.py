@@ -421,6 +421,8 @@ def _float_column(path: Path, name: str, values: Sequence[Any], row0: int) -> np
 
     raw = (values.reset_index(drop=True) if isinstance(values, pd.Series)
            else pd.Series(list(values), dtype=object))
+    if raw.dtype.kind in "fi":                  # parsed as numbers already
+        return raw.to_numpy(dtype=float)
     num = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
     missing = np.flatnonzero(np.isnan(num))
     if missing.size:
@@ -434,15 +436,22 @@ def _float_column(path: Path, name: str, values: Sequence[Any], row0: int) -> np
 
 
 def _csv_table(path: Path, what: str, example: str, n_head: int = 1,
-               text: str | None = None) -> tuple[list[list[str]], Any]:
-    """The first ``n_head`` rows as text, and the rest as a DataFrame of str."""
+               text: str | None = None, as_text: bool = True) -> tuple[list[list[str]], Any]:
+    """The first ``n_head`` rows as text, and the rest as a DataFrame.
+
+    ``as_text``: every cell as str (trial tables); otherwise numbers are parsed by pandas' C
+    reader (positions; a column with a cell that is no number stays text, and
+    :func:`_float_column` names that cell).
+    """
     import pandas as pd
 
     text = _read_text(path, what, example) if text is None else text
     head = list(csv.reader(io.StringIO("\n".join(text.splitlines()[:n_head]))))
+    kw: dict[str, Any] = (dict(dtype=str, keep_default_na=False) if as_text
+                          else dict(na_values=[""], keep_default_na=False))
     try:
-        body = pd.read_csv(io.StringIO(text), header=None, skiprows=n_head, dtype=str,
-                           keep_default_na=False, skip_blank_lines=True)
+        body = pd.read_csv(io.StringIO(text), header=None, skiprows=n_head,
+                           skip_blank_lines=True, **kw)
     except pd.errors.EmptyDataError:
         body = pd.DataFrame()
     except pd.errors.ParserError as err:
@@ -465,7 +474,7 @@ def read_position_csv(path: str | Path, *, t: str = "t", x: str = "x", y: str = 
     """
     path = Path(path)
     example = f"a CSV with a header naming columns {t}, {x}, {y} (e.g. 't,x,y')"
-    rows, body = _csv_table(path, "position CSV", example)
+    rows, body = _csv_table(path, "position CSV", example, as_text=False)
     if not rows:
         raise ConfigError(f"{path}: empty; expected {example}")
     header = [h.strip() for h in rows[0]]
@@ -530,7 +539,8 @@ def read_dlc_csv(path: str | Path, *, keypoint: str = "", individual: str = "",
         raise ConfigError(f"{path}: missing column {coord!r} of keypoint {keypoint!r}"
                           f"{' of ' + individual if individual else ''}; expected {example}")
 
-    _, body = _csv_table(path, "DeepLabCut CSV", example, n_head=n_header, text=text)
+    _, body = _csv_table(path, "DeepLabCut CSV", example, n_head=n_header, text=text,
+                         as_text=False)
     out = []
     for coord in ("x", "y", "likelihood"):
         k = column(coord)

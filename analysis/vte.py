@@ -137,8 +137,13 @@ def params_of(attrs: Mapping[str, Any], **overrides: Any) -> IdPhiParams:
 # ----------------------------------------------------------------------------------------------
 
 def _samples(span_s: float, dt: float) -> int:
-    """⌈span / dt⌉, robust to the rounding of a span that is a whole number of samples."""
-    return max(1, int(math.ceil(span_s / dt - 1e-9)))
+    """⌈span / dt⌉, where a ratio within 0.1 % of a whole number counts as that number.
+
+    Times written with 6 decimals make Δt = 0.033333 s at 30 Hz, and 0.1 s / 0.033333 s =
+    3.00003: without the tolerance the boxcar would be 4 samples for those files and 3 for
+    exact times, which changes IdPhi by several per cent.
+    """
+    return max(1, int(math.ceil(span_s / dt - 1e-3)))
 
 
 def dxdt(t: np.ndarray, x: np.ndarray, window_s: float = 0.5,

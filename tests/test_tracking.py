@@ -109,7 +109,7 @@ BAD = {
     "missing column": dict(files={"s01_trials.csv": ("start,stop,goal", "begin,stop,goal")},
                            match=r"s01_trials\.csv: missing column 'start'"),
     "trial outside tracked time": dict(
-        files={"s01_trials.csv": ("\n1.0,", "\n99999.0,")},
+        files={"s01_trials.csv": ("\n0.5,", "\n99999.0,")},
         match=r"s01_trials\.csv: row 2: trial .* outside the tracked time"),
     "pixels without scale": dict(session=('units = "cm"', 'units = "px"'),
                                  match=r"tracking\.units: positions in pixels need a scale"),
@@ -150,3 +150,19 @@ def test_a_binary_file_given_as_csv_is_refused(lab, tmp_path, capsys):
     (session.parent / "s01.bin").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 64)
     assert main(["import", str(session), "-o", str(tmp_path / "r.nc")]) == 2
     assert re.search(r"s01\.bin: a binary file, not a position CSV", capsys.readouterr().err)
+
+
+def test_a_mapping_with_two_sessions_of_one_rat(lab):
+    from hcvstr.analysis.data import tomllib
+
+    path = Path(lab[0])
+    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    first = raw["sessions"][0]
+    raw["sessions"] = [dict(first, name="day1"), dict(first, name="day2")]
+    ds = import_sessions(raw, base=path.parent)
+    n = len(lab[1][lab[1]["subject"] == first["subject"]])
+    assert ds.sizes["subject"] == 1 and ds.sizes["episode"] == 2 * n
+    assert ds["session"].values[0].tolist() == [0] * n + [1] * n
+    t = trial_table(ds, z_within="session")
+    assert np.allclose(t.groupby(ds["session"].values[0])["zidphi"].mean(), 0, atol=1e-12)
+    assert (t["vte_behav"].to_numpy()[:n] == t["vte_behav"].to_numpy()[n:]).all()

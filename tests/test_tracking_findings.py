@@ -21,7 +21,8 @@ def test_import_and_analyze_reproduce_the_two_bett_vte_contrasts(tmp_path, capsy
     session, _ = make_lab_sessions(tmp_path / "lab", seed=1)
     rats = tmp_path / "rats.nc"
     assert main(["import", str(session), "-o", str(rats)]) == 0
-    assert main(["analyze", str(rats), "-o", str(tmp_path / "report"), "--quiet"]) == 0
+    assert main(["analyze", str(rats), "-o", str(tmp_path / "report"), "--quiet",
+                 "--jobs", "1"]) == 0
     card = pd.read_csv(tmp_path / "report" / "scorecard.csv").set_index("id")
     assert card.loc[SHAM, "reproduced"] == "yes" and card.loc[SHAM, "estimate"] > 0.3
     assert card.loc[LESION, "reproduced"] == "yes"
