@@ -210,9 +210,11 @@ def _step_behavioural(ds, t, r: _Report) -> str:
         figures.vte_by_group(rec, measure="zidphi", trial_type="phase", ax=axes[1])
     figures.panel_letters(axes)
     return r.figure(fig, "behavioural_vte", "Behavioural VTE (zIdPhi)",
-                    "IdPhi = summed |Δheading| in the choice-point zone, z-scored within each "
-                    "rat over its recorded trials; left: distribution with the 0.25 VTE "
-                    "threshold, right: by group and trial type.")
+                    "IdPhi = |dΦ/dt| of the heading integrated over the first choice-point "
+                    "pass (adaptive-window velocity, 5 cm/s speed gate; model paths in cm at "
+                    "a nominal step time), z-scored within each rat over its "
+                    f"{'tracked' if is_tracked(ds) else 'recorded'} trials; left: distribution "
+                    "with the 0.25 VTE threshold, right: by group and trial type.")
 
 
 def _step_maze(ds, t, r: _Report) -> str:

@@ -81,6 +81,8 @@ def test_import_command_writes_a_dataset(lab, tmp_path, capsys):
     out = tmp_path / "rats.nc"
     assert main(["import", str(lab[0]), "-o", str(out)]) == 0
     assert out.is_file() and "4 subjects, 96 trials" in capsys.readouterr().out
+    assert main(["info", str(out)]) == 0
+    assert "sham" in capsys.readouterr().out
     assert main(["import", str(lab[0]), "-o", str(out)]) == 2      # exists, no --force
 
 
