@@ -272,11 +272,11 @@ def _write_nwb(path: Path, subject: str, group: str, lesion: str, t: np.ndarray,
                            reference_frame="top left of the arena, y down", unit="meters",
                            conversion=0.01)
     behavior.add(Position(spatial_series=series, name="Position"))
-    for col in ("goal", "choice", "phase"):
+    for col in ("goal", "choice", "phase", "group", "lesion"):
         nwb.add_trial_column(name=col, description=f"trial {col}")
     for row in trials.itertuples():
         nwb.add_trial(start_time=float(row.start), stop_time=float(row.stop), goal=row.goal,
-                      choice=row.choice, phase=row.phase)
+                      choice=row.choice, phase=row.phase, group=group, lesion=lesion)
     with NWBHDF5IO(str(path), "w") as io:
         io.write(nwb)
 

@@ -362,13 +362,22 @@ def _idphi(check: _Checker, raw: Any) -> vte.IdPhiParams:
 def _session(check: _Checker, s: Any, i: int, folder: Path, tracking: Tracking) -> Session:
     path = ("sessions", i)
     tab = check.table(s, path, SESSION_KEYS["sessions"], _EXAMPLE,
-                      required={"subject": 'subject = "r1"', "group": 'group = "sham"',
-                                "tracking": 'tracking = "r1_day1.csv"'})
-    subject = check.string(tab["subject"], path + ("subject",), 'subject = "r1"')
-    group = check.string(tab["group"], path + ("group",), 'group = "sham"')
-    lesion = check.string(tab.get("lesion", "none"), path + ("lesion",), 'lesion = "hippocampus"')
+                      required={"tracking": 'tracking = "r1_day1.csv"'})
     tpath = folder / check.string(tab["tracking"], path + ("tracking",), 'tracking = "r1.csv"')
+    if not tpath.is_file():
+        raise check.error(path + ("tracking",), f"{tpath}: no such file")
     fmt = tab.get("format", tracking.format) or _format_of(tpath)
+    # an NWB file names its subject (Subject.subject_id) and may carry group and lesion
+    # columns in its trials table; other formats need them here
+    for key, ex in (("subject", 'subject = "r1"'), ("group", 'group = "sham"')):
+        if key not in tab and fmt != "nwb":
+            raise check.error(path, f"missing key '{key}' (e.g. {ex})")
+    subject = check.string(tab.get("subject", "?"), path + ("subject",), 'subject = "r1"')
+    group = check.string(tab.get("group", "?"), path + ("group",), 'group = "sham"')
+    lesion = check.string(tab.get("lesion", "?" if fmt == "nwb" else "none"),
+                          path + ("lesion",), 'lesion = "hippocampus"')
+    subject, group, lesion = (v if v != "?" or fmt != "nwb" else "" for v in
+                              (subject, group, lesion))
     if fmt not in _FORMATS:
         raise check.expect(path + ("format",), f"one of {', '.join(_FORMATS)} (or a file "
                            "ending in .csv, .h5/.slp analysis file, .nwb)", fmt, 'format = "dlc"')
@@ -682,8 +691,8 @@ def _interpolate(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.interp(t, t[ok], v[ok])
 
 
-def _positions(sf: SessionFile, s: Session) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                     np.ndarray, dict | None]:
+def _positions(sf: SessionFile, s: Session, nwb: dict[str, Any] | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict | None]:
     """Times, positions (cm), interpolated-sample flags and the NWB trials (if NWB)."""
     tr, src = sf.tracking, str(s.tracking)
     nwb_trials = None
@@ -702,7 +711,7 @@ def _positions(sf: SessionFile, s: Session) -> tuple[np.ndarray, np.ndarray, np.
         t, x, y, conf = read_sleap(s.tracking, keypoint=s.keypoint, track=tr.track,
                                    frame_rate=float(tr.frame_rate))
     else:
-        d = read_nwb(s.tracking, spatial_series=tr.spatial_series)
+        d = nwb if nwb is not None else read_nwb(s.tracking, spatial_series=tr.spatial_series)
         t, x, y, nwb_trials = d["t"], d["x"], d["y"], d["trials"]
     if t.size < 4:
         raise ConfigError(f"{src}: {t.size} samples; expected a tracking file with samples")
@@ -768,6 +777,14 @@ def import_sessions(path_or_mapping: str | Path | Mapping[str, Any], *,
     'tracking'
     """
     sf = load_session_file(path_or_mapping, base=base)
+    nwb_data: dict[int, dict[str, Any]] = {}
+    sessions = []
+    for i, s in enumerate(sf.sessions):
+        if s.format == "nwb":
+            d = nwb_data[i] = read_nwb(s.tracking, spatial_series=sf.tracking.spatial_series)
+            s = _nwb_identity(sf, s, i, d)
+        sessions.append(s)
+    sf = replace(sf, sessions=tuple(sessions))
     subjects = list(dict.fromkeys(s.subject for s in sf.sessions))
     info: dict[str, tuple[str, str]] = {}
     for s in sf.sessions:
@@ -784,10 +801,10 @@ def import_sessions(path_or_mapping: str | Path | Mapping[str, Any], *,
     per_subject: dict[str, list[dict]] = {s: [] for s in subjects}
     samples: list[dict[str, np.ndarray]] = []
     files: list[dict[str, str]] = []
-    for s in sf.sessions:
+    for i, s in enumerate(sf.sessions):
         si = subjects.index(s.subject)
         sess_index = sum(1 for r in per_subject[s.subject] if r["first"])
-        t, x, y, interp, nwb_trials = _positions(sf, s)
+        t, x, y, interp, nwb_trials = _positions(sf, s, nwb_data.get(i))
         files.append({"file": str(s.tracking), "sha256": _sha256(s.tracking), "kind": s.format,
                       "subject": s.subject, "session": s.name})
         if s.trials is not None:
@@ -820,6 +837,31 @@ def import_sessions(path_or_mapping: str | Path | Mapping[str, Any], *,
                         "t": t, "x": x, "y": y, "in_zone": in_zone, "arm": arm,
                         "interpolated": interp})
     return _dataset(sf, subjects, info, per_subject, samples, files, arm_names)
+
+
+def _nwb_identity(sf: SessionFile, s: Session, i: int, d: Mapping[str, Any]) -> Session:
+    """Subject, group and lesion of an NWB session the session file leaves out, from the file.
+
+    The subject is ``Subject.subject_id``; the group and lesion the trials table's ``group`` and
+    ``lesion`` columns (one value for the whole file; lesion ``none`` without the column).
+    """
+    def one(column: str) -> str:
+        values = {str(v) for v in d["trials"].get(column, [])}
+        if len(values) > 1:
+            raise ConfigError(f"{s.tracking}: trials column '{column}' holds {len(values)} values "
+                              f"({', '.join(sorted(values))}); expected one per file, or "
+                              f"sessions[{i}].{column} in {sf.source}")
+        return values.pop() if values else ""
+
+    subject = s.subject or str(d.get("subject_id", ""))
+    group = s.group or one("group")
+    lesion = s.lesion or one("lesion") or "none"
+    for key, value, ex in (("subject", subject, 'subject = "r1"'),
+                           ("group", group, 'group = "sham"')):
+        if not value:
+            raise ConfigError(f"{sf.source}: sessions[{i}]: missing key '{key}' and {s.tracking} "
+                              f"does not name it; expected e.g. {ex}")
+    return replace(s, subject=subject, group=group, lesion=lesion)
 
 
 def _group_rank(sf: SessionFile, group: str) -> int:

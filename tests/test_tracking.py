@@ -168,3 +168,22 @@ def test_a_mapping_with_two_sessions_of_one_rat(lab):
     t = trial_table(ds, z_within="session")
     assert np.allclose(t.groupby(ds["session"].values[0])["zidphi"].mean(), 0, atol=1e-12)
     assert (t["vte_behav"].to_numpy()[:n] == t["vte_behav"].to_numpy()[n:]).all()
+
+
+def test_deeplabcut_without_a_frame_rate_is_refused(tmp_path, capsys):
+    path, _ = make_lab_sessions(tmp_path, n_per_group=1, n_trials=3, seed=1, fmt="dlc")
+    text = path.read_text(encoding="utf-8")
+    path.write_text(text.replace("frame_rate = 30\n", ""), encoding="utf-8")
+    assert main(["import", str(path), "-o", str(tmp_path / "r.nc")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "tracking.frame_rate" in err and "has no times" in err
+    assert not (tmp_path / "r.nc").exists()
+
+
+def test_trials_of_one_index_must_share_a_phase(lab, tmp_path, capsys):
+    session = _edit(lab, tmp_path, files={"l01_trials.csv": (",serial-reversal\n",
+                                                              ",acquisition\n")})
+    assert main(["import", str(session), "-o", str(tmp_path / "r.nc")]) == 2
+    assert "trial 0 is phase 'serial-reversal' for one subject and 'acquisition'" in \
+        capsys.readouterr().err

@@ -27,6 +27,14 @@ def test_nwb_sessions_give_the_trials_of_the_csv_ones(tmp_path):
     assert np.allclose(a["idphi"], b["idphi"], rtol=1e-2, atol=1e-2)
     kinds = {f["kind"] for f in __import__("json").loads(ds.attrs["source_files"])}
     assert kinds == {"nwb"}
+    # without subject, group and lesion in the session file, the NWB files name them
+    text = nwb_path.read_text(encoding="utf-8")
+    bare = "\n".join(line for line in text.splitlines()
+                     if not line.startswith(("subject =", "group =", "lesion =")))
+    nwb_path.write_text(bare + "\n", encoding="utf-8")
+    back = import_sessions(nwb_path)
+    for name in ("subject_id", "group", "lesion"):
+        assert back[name].values.tolist() == ds[name].values.tolist(), name
 
 
 _ORDER = """
