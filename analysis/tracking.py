@@ -71,7 +71,7 @@ SESSION_KEYS: dict[str, tuple[str, ...]] = {
     "tracking": ("format", "units", "px_per_cm", "frame_rate", "keypoint", "min_likelihood",
                  "t", "x", "y", "spatial_series", "individual", "track"),
     "zones": ("arena", "choice_point", "arms"),
-    "columns": ("start", "stop", "goal", "choice", "phase", "rewarded", "session_phase"),
+    "columns": ("start", "stop", "goal", "choice", "phase", "rewarded"),
     "idphi": tuple(f.name for f in fields(vte.IdPhiParams)
                    if not f.name.startswith("model_")),
     "sessions": ("subject", "group", "lesion", "tracking", "trials", "format", "keypoint",
