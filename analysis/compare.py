@@ -8,7 +8,7 @@ the same z scope and threshold on both sides, :class:`CompareParams`).
 
 zIdPhi is centred within each subject (or session), so a difference between the sources in its
 *level* is zero by construction; what can differ is a **within-subject contrast**
-(``docs/real-data-compare.md``; ``../shared/reference/real-rat-data.md`` §4):
+(``docs/real-data.md``; ``../shared/reference/real-rat-data.md`` §4):
 
 * ``discovery``: zIdPhi on trials before the reward's place was found minus after (``trial_type``
   pre − post; Bett et al. 2012);
@@ -92,7 +92,7 @@ SOURCES = ("rats", "model")
 #: pre − post contrast in the model (0.97, ``bett2012_spatial_reversal``, 300 trials). A model
 #: rat's contrast has an SD of 0.10–0.17 across rats there, so 10 rats beside 10 model rats give
 #: a 90 % interval about ±0.1 wide: a true difference of 0 is called "matches", one of 0.6
-#: "differs" (``docs/real-data-compare.md``).
+#: "differs" (``docs/real-data.md``).
 EQUIVALENCE_MARGIN = 0.3
 
 
@@ -800,5 +800,5 @@ def _markdown(c: Comparison, made: Sequence[tuple[str, str, str]],
     if skipped:
         lines += ["## Not in this report", ""] + [f"- **{n}** — {m}" for n, m in skipped] + [""]
     lines += ["Tables: [contrasts](tables/contrasts.csv), [per subject](tables/per_subject.csv), "
-              "[simulation](tables/simulation.csv). Definitions: `docs/real-data-compare.md`.", ""]
+              "[simulation](tables/simulation.csv). Definitions: `docs/real-data.md`.", ""]
     return "\n".join(lines)

@@ -41,7 +41,7 @@ from .data import (
     world_of,
 )
 from .findings import counted, scorecard
-from .measures import phase_spans, trial_table
+from .measures import is_tracked, phase_spans, trial_table
 
 __all__ = ["ReportResult", "write_report"]
 
@@ -205,14 +205,22 @@ def _step_vte(ds, t, r: _Report) -> str:
                           f"post-discovery contrast: {HINT_SWITCH}")
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="trial_type")
     return r.figure(fig, "vte_by_group", "VTE before and after discovery",
-                    "VTE decisions per trial (choice-point decisions whose certainty after depth "
-                    "1 was below threshold), pre- vs post-discovery within each reward block; "
+                    f"{_vte_words(ds)}, pre- vs post-discovery within each reward block; "
                     f"bars: mean over rats (95 % bootstrap CI), points: rats{_BAR_MARKS}.")
 
 
 #: How the bar figures mark bars that would look missing (``figures._mark_flat_bars``).
 _BAR_MARKS = ("; a bar of height 0 is labelled 0, one below 2 % of the axis its value, one "
               "without rats n/a")
+
+
+def _vte_words(ds) -> str:
+    """What the trial table's ``vte`` is, for captions: the model's count or the rats' call."""
+    if is_tracked(ds):
+        return (f"Share of VTE trials (zIdPhi > {ds.attrs.get('idphi_threshold', 0.25):g}: the "
+                "behavioural call on the tracked path; tracked rats have no internal count)")
+    return ("VTE decisions per trial (choice-point decisions whose certainty after depth 1 was "
+            "below threshold)")
 
 
 def _need_switch(t: pd.DataFrame) -> None:
@@ -225,7 +233,7 @@ def _step_vte_switch(ds, t, r: _Report) -> str:
     _need_switch(t)
     fig, _ = figures.vte_by_group(t, measure="vte", trial_type="around_switch")
     return r.figure(fig, "vte_around_switch", "VTE around goal switches",
-                    "VTE decisions per trial in the 10 trials before and after each goal switch; "
+                    f"{_vte_words(ds)} in the 10 trials before and after each goal switch; "
                     f"bars: mean over rats (95 % bootstrap CI), points: rats{_BAR_MARKS}.")
 
 
@@ -241,10 +249,12 @@ def _step_behavioural(ds, t, r: _Report) -> str:
         figures.vte_by_group(rec, measure="zidphi", trial_type="phase", ax=axes[1])
     figures.panel_letters(axes)
     return r.figure(fig, "behavioural_vte", "Behavioural VTE (zIdPhi)",
-                    "IdPhi = summed |Δheading| in the choice-point zone, z-scored within each "
-                    "rat over its recorded trials; (a) distribution with the 0.25 VTE "
-                    "threshold (dashed), (b) mean over rats by group and trial type (95 % "
-                    f"bootstrap CI), points: rats{_BAR_MARKS}.")
+                    "IdPhi = |dΦ/dt| of the heading integrated over the first choice-point "
+                    "pass (adaptive-window velocity, 5 cm/s speed gate; model paths in cm at "
+                    "a nominal step time), z-scored within each rat over its "
+                    f"{'tracked' if is_tracked(ds) else 'recorded'} trials; (a) distribution "
+                    "with the 0.25 VTE threshold (dashed), (b) mean over rats by group and "
+                    f"trial type (95 % bootstrap CI), points: rats{_BAR_MARKS}.")
 
 
 def _step_maze(ds, t, r: _Report) -> str:
@@ -489,6 +499,18 @@ def _header(ds: xr.Dataset, t: pd.DataFrame, source: Path) -> list[str]:
     lines = [f"# Report: {name}", ""]
     if proto.get("description"):
         lines += [str(proto["description"]).strip(), ""]
+    if is_tracked(ds):
+        lines += [f"Dataset `{source.name}` · tracked rats imported from "
+                  f"`{Path(str(ds.attrs.get('session_file', '?'))).name}` · hcvstr "
+                  f"{ds.attrs.get('hcvstr_version', '?')} · created {ds.attrs.get('created', '?')}",
+                  f"Groups: {groups} · {ds.sizes['episode']} trials · phases: {phases}", "",
+                  f"On tracked rats `vte` is the behavioural VTE call, zIdPhi > "
+                  f"{ds.attrs.get('idphi_threshold', 0.25):g} (IdPhi over the first "
+                  "choice-point pass, z-scored within each "
+                  f"{ds.attrs.get('idphi_z_within', 'subject')}; docs/analysis.md), as 0 / 1 per "
+                  "trial: a rat has no internal deliberation count. Every finding that reads "
+                  "`vte` reads that call.", ""]
+        return lines
     lines += [f"Dataset `{source.name}` · hcvstr {ds.attrs.get('hcvstr_version', '?')} · seed "
               f"{ds.attrs.get('root_seed', '?')} · created {ds.attrs.get('created', '?')}  ",
               f"Groups: {groups} · {ds.sizes['episode']} episodes · phases: {phases}", ""]

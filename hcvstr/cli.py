@@ -9,6 +9,7 @@
     hcvstr params [PRESET] [--markdown] [--presets]
     hcvstr info RESULT.nc
     hcvstr analyze RESULT.nc -o REPORT_DIR [--jobs N] [--force] [--quiet]
+    hcvstr import SESSION.toml -o RATS.nc [--force]
     hcvstr compare RATS.nc MODEL.nc -o REPORT_DIR [--margin M] [--z-within subject|session]
                    [--vte-threshold T] [--contrasts LIST] [--cohorts K] [--seed N] [--force]
                    [--quiet]
@@ -155,7 +156,7 @@ def _parser() -> argparse.ArgumentParser:
                                      "beside a model run of the same protocol: the published "
                                      "findings on each, within-subject zIdPhi contrasts "
                                      "model vs rats with an equivalence test, and a "
-                                     "simulation check. See docs/real-data-compare.md.")
+                                     "simulation check. See docs/real-data.md.")
     cmp.add_argument("rats", metavar="RATS.nc", type=Path)
     cmp.add_argument("model", metavar="MODEL.nc", type=Path)
     cmp.add_argument("-o", "--output", metavar="REPORT_DIR", type=Path, required=True)
@@ -181,7 +182,7 @@ def _parser() -> argparse.ArgumentParser:
                                      "a SpatialSeries at a nominal step time, the trials "
                                      "table, the choice-point passes, the lesion in the "
                                      "subject metadata. Needs pynwb (pip install "
-                                     "'hcvstr[nwb]'). See docs/real-data-compare.md.")
+                                     "'hcvstr[nwb]'). See docs/real-data.md.")
     exp.add_argument("result", metavar="RUN.nc", type=Path)
     exp.add_argument("--nwb", metavar="DIR", type=Path, required=True,
                      help="directory for the NWB files")
@@ -192,6 +193,14 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--samples-per-step", type=_count(1), metavar="N",
                      help="position samples per step, linearly between cells (default 1)")
     exp.add_argument("--force", action="store_true", help="overwrite existing NWB files")
+    imp = sub.add_parser("import", help="import tracked rats (a session file) to a dataset",
+                         description="Read the tracking and trial files a session file names "
+                                     "(CSV, DeepLabCut CSV, SLEAP, NWB) into a dataset of the "
+                                     "simulated runs' contract (source = tracking), with IdPhi "
+                                     "on the rats' paths. See docs/real-data.md.")
+    imp.add_argument("session", metavar="SESSION.toml", type=Path)
+    imp.add_argument("-o", "--output", metavar="RATS.nc", type=Path, required=True)
+    imp.add_argument("--force", action="store_true", help="overwrite an existing output")
 
     rep = sub.add_parser("reproduce", help="run, analyse and score a paper's shipped protocols",
                          description="Run a paper's shipped protocols at full size (each with "
@@ -463,7 +472,10 @@ def _info(args: argparse.Namespace) -> int:
     from .dataset import describe_result
 
     print(describe_result(args.result))
-    print("\n".join(_stored_parameter_lines(args.result)))
+    with xr.open_dataset(args.result, engine="netcdf4") as ds:
+        tracked = ds.attrs.get("source") == "tracking"
+    if not tracked:                 # tracked rats have no agent parameters
+        print("\n".join(_stored_parameter_lines(args.result)))
     try:
         from hcvstr.analysis.anomalies import find_anomalies
     except ImportError:  # the analysis layer is not installed: the summary alone
@@ -600,6 +612,32 @@ def _export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _import(args: argparse.Namespace) -> int:
+    out = args.output
+    if out.exists() and not args.force:
+        raise ConfigError(f"{out}: exists; pass --force to overwrite it")
+    if out.suffix != ".nc":
+        raise ConfigError(f"{out}: expected a netCDF file name ending in .nc (e.g. -o rats.nc)")
+    from .cohort import check_writable
+
+    check_writable(out, "a netCDF file that can be created (e.g. -o rats.nc)")
+    try:
+        from hcvstr.analysis.tracking import import_sessions
+    except ImportError as err:
+        raise ConfigError(f"hcvstr import: the analysis layer is not available ({err})") from None
+    from .dataset import write_atomic
+
+    ds = import_sessions(args.session)          # every check before anything is written
+    try:
+        write_atomic(ds, out)
+    except OSError as err:
+        return _write_failed("import", err, out, "rerun the same command")
+    n_trials = int(ds["trial_present"].sum())
+    print(f"dataset written to {out} ({ds.sizes['subject']} subjects, {n_trials} trials, "
+          f"{ds.sizes['sample']} samples)")
+    return EXIT_OK
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     import os
     import time
@@ -707,5 +745,5 @@ def _json(path: Path) -> dict:
 
 
 _COMMANDS = {"run": _run, "validate": _validate, "list": _list, "params": _params, "info": _info,
-             "analyze": _analyze, "compare": _compare, "export": _export,
-             "reproduce": _reproduce}
+             "analyze": _analyze, "import": _import, "compare": _compare,
+             "export": _export, "reproduce": _reproduce}

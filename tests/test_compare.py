@@ -172,7 +172,7 @@ def test_the_docs_list_every_parameter(root):
     from hcvstr.analysis.compare import CompareParams
     from hcvstr.analysis.export import ExportParams
 
-    text = (root / "docs" / "real-data-compare.md").read_text(encoding="utf-8")
+    text = (root / "docs" / "real-data.md").read_text(encoding="utf-8")
     for cls in (CompareParams, ExportParams):
         for f in dataclasses.fields(cls):
             assert f"| `{f.name}` |" in text, f"{cls.__name__}.{f.name} not in the docs table"

@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+import xarray as xr
 from hcvstr.analysis import compare_figures
 from hcvstr.analysis.compare import compare
 from hcvstr.analysis.synthetic import make_dataset
@@ -136,45 +137,38 @@ def test_figures_draw_on_axes_given_and_return_them(files):
     assert np.array_equal(*band)
 
 
-def _tracked(ds):
-    """A synthetic dataset dressed as one of ``hcvstr import``: samples in cm on ``sample``."""
-    ds = ds.copy()
-    ds.attrs["source"] = "tracking"
-    n_s, n_e = ds.sizes["subject"], ds.sizes["episode"]
-    start = np.arange(n_e, dtype=float)[None, :].repeat(n_s, 0) * 10.0
-    ds["trial_start"] = (("subject", "episode"), start)
-    ds["trial_stop"] = (("subject", "episode"), start + 5.0)
-    t = np.arange(0.0, n_e * 10.0, 0.5)
-    subj = np.repeat(np.arange(n_s), t.size)
-    tt = np.tile(t, n_s)
-    ds["track_subject"] = ("sample", subj)
-    ds["track_t"] = ("sample", tt)
-    ds["track_x"] = ("sample", 50.0 + 3.0 * np.sin(tt))
-    ds["track_y"] = ("sample", 100.0 - 4.0 * (tt % 10.0))
-    ds["track_in_zone"] = ("sample", (tt % 10.0 > 2.0) & (tt % 10.0 < 3.0))
-    return ds
+def test_a_tracked_rat_is_drawn_in_cm_beside_the_model(files, tmp_path):
+    """A real import (a small synthetic lab): the drawn pass is that trial's samples in cm."""
+    from hcvstr.analysis.synthetic_lab import make_lab_sessions
+    from hcvstr.analysis.tracking import import_sessions
 
-
-def test_a_tracked_rat_is_drawn_in_cm_beside_the_model(files):
-    from hcvstr.analysis.data import open_result
-
-    rats, model = _tracked(open_result(files["rats"])), open_result(files["model"])
-    c = compare(rats, model, findings=())
+    session, _ = make_lab_sessions(tmp_path / "lab", n_per_group=2, n_trials=30, seed=3)
+    rats = import_sessions(session)
+    c = compare(rats, files["model"], findings=())
     fig, axes = compare_figures.choice_paths(c.datasets, c.trials)
     assert axes[0].get_xlabel() == "x (cm)" and axes[0].get_title().startswith("rats: ")
     line = axes[0].lines[0]
     subj, episode, _ = compare_figures._path_pick(rats, c.trials["rats"])
-    # the samples of that trial only: 0.5 s apart over its 5 s (t = 10·episode … +5)
-    assert len(line.get_xdata()) == 11
-    assert np.allclose(line.get_ydata(), 100.0 - 4.0 * np.arange(0, 5.5, 0.5))
+    t = rats["track_t"].values
+    mine = ((rats["track_subject"].values == subj)
+            & (rats["track_session"].values == int(rats["session"].values[subj, episode]))
+            & (t >= float(rats["trial_start"].values[subj, episode]))
+            & (t <= float(rats["trial_stop"].values[subj, episode])))
+    assert 0 < len(line.get_xdata()) <= mine.sum()
+    assert set(np.round(line.get_ydata(), 9)) <= set(np.round(rats["track_y"].values[mine], 9))
     assert axes[1].get_title().startswith("model: ")
 
 
-def test_a_tracked_dataset_without_zidphi_points_at_the_zone(files):
-    from hcvstr.analysis.data import open_result
+def test_a_tracked_dataset_without_zidphi_points_at_the_zone(files, tmp_path):
+    """Tracked rats that never entered the choice-point polygon: no zIdPhi, and the refusal
+    says where the zone is defined."""
+    from hcvstr.analysis.synthetic_lab import make_lab_sessions
+    from hcvstr.analysis.tracking import import_sessions
 
     from hcvstr import ConfigError
 
-    rats = _tracked(open_result(files["norec"]))
+    session, _ = make_lab_sessions(tmp_path / "lab", n_per_group=2, n_trials=20, seed=3)
+    rats = import_sessions(session)
+    rats["track_in_zone"] = xr.zeros_like(rats["track_in_zone"])
     with pytest.raises(ConfigError, match="no behavioural VTE .*zones.choice_point polygon"):
         compare(rats, files["model"], names={"rats": "rats.nc"}, findings=())
