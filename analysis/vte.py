@@ -42,6 +42,7 @@ from typing import Any
 
 # framework
 import numpy as np
+from numba import njit
 
 __all__ = ["IdPhiParams", "PARAMETERS", "dxdt", "angular_velocity", "choice_pass",
            "idphi_of_pass", "idphi_trials", "grid_samples", "params_of", "params_attrs"]
@@ -146,6 +147,43 @@ def _samples(span_s: float, dt: float) -> int:
     return max(1, int(math.ceil(span_s / dt - 1e-3)))
 
 
+@njit(cache=True)
+def _adaptive_slopes(xc: np.ndarray, n_w: int) -> np.ndarray:  # pragma: no cover (compiled)
+    """:func:`dxdt`'s window search, compiled: minus the best window's slope per sample.
+
+    Prefix sums make each window's mean squared residual O(1); the arithmetic is that of the
+    vectorised form it replaced, term by term (``tests/test_vte.py`` checks them equal). A
+    compiled loop because IdPhi runs once per recorded trial: thousands of short paths, where
+    numpy's per-call cost was 0.8 ms a path.
+    """
+    n_x = xc.size
+    p0 = np.zeros(n_x + 1)
+    p1 = np.zeros(n_x + 1)
+    p2 = np.zeros(n_x + 1)
+    for j in range(n_x):
+        p0[j + 1] = p0[j] + xc[j]
+        p1[j + 1] = p1[j] + float(j) * xc[j]
+        p2[j + 1] = p2[j] + xc[j] * xc[j]
+    best = np.full(n_x, np.inf)
+    out = np.full(n_x, np.nan)
+    for n in range(3, min(n_w, n_x - 1) + 1):
+        for i in range(n, n_x):
+            xi = xc[i]
+            s0 = p0[i] - p0[i - n]                     # sum of x[i-k], k = 1 ... n
+            s2 = p2[i] - p2[i - n]                     # sum of x[i-k]^2
+            sk = float(i) * s0 - (p1[i] - p1[i - n])   # sum of k x[i-k]
+            b = (xc[i - n] - xi) / n                   # dxdt.m's sign: minus the slope
+            sum_d2 = s2 - 2 * xi * s0 + n * xi * xi    # sum of (x[i-k] - x[i])^2
+            sum_kd = sk - xi * n * (n + 1) / 2         # sum of k (x[i-k] - x[i])
+            mse = (sum_d2 - 2 * b * sum_kd + b * b * n * (n + 1) * (2 * n + 1) / 6) / n
+            prev = best[i]
+            tol = 1e-12 * (1.0 + (0.0 if np.isinf(prev) else abs(prev)))
+            if mse < prev - tol:
+                best[i] = mse
+                out[i] = -b
+    return out
+
+
 def dxdt(t: np.ndarray, x: np.ndarray, window_s: float = 0.5,
          smooth_s: float = 0.1) -> np.ndarray:
     """Adaptive-window velocity of a regularly sampled signal (the Redish lab's ``dxdt.m``).
@@ -188,28 +226,7 @@ def dxdt(t: np.ndarray, x: np.ndarray, window_s: float = 0.5,
         return out
     dt = float(np.median(np.diff(t)))
     n_w = max(3, _samples(window_s, dt))
-    xc = x - x.mean()
-    j = np.arange(n_x, dtype=float)
-    p0 = np.concatenate([[0.0], np.cumsum(xc)])
-    p1 = np.concatenate([[0.0], np.cumsum(j * xc)])
-    p2 = np.concatenate([[0.0], np.cumsum(xc * xc)])
-    best = np.full(n_x, np.inf)
-    for n in range(3, min(n_w, n_x - 1) + 1):
-        i = np.arange(n, n_x)
-        xi = xc[i]
-        s0 = p0[i] - p0[i - n]                     # Σ x[i−k], k = 1 … n
-        s2 = p2[i] - p2[i - n]                     # Σ x[i−k]²
-        sk = i * s0 - (p1[i] - p1[i - n])          # Σ k x[i−k]
-        b = (xc[i - n] - xi) / n                   # dxdt.m's sign: minus the slope
-        sum_d2 = s2 - 2 * xi * s0 + n * xi * xi    # Σ (x[i−k] − x[i])²
-        sum_kd = sk - xi * n * (n + 1) / 2         # Σ k (x[i−k] − x[i])
-        mse = (sum_d2 - 2 * b * sum_kd + b * b * n * (n + 1) * (2 * n + 1) / 6) / n
-        prev = best[i]
-        tol = 1e-12 * (1.0 + np.abs(np.where(np.isinf(prev), 0.0, prev)))
-        better = mse < prev - tol
-        sel = i[better]
-        best[sel] = mse[better]
-        out[sel] = -b[better] / dt
+    out = _adaptive_slopes(x - x.mean(), n_w) / dt
     n_s = _samples(smooth_s, dt) if smooth_s > 0 else 1
     if n_s > 1:
         ok = np.isfinite(out)

@@ -92,3 +92,43 @@ def test_parameters_round_trip_through_attributes():
     assert V.params_of({}) == V.IdPhiParams()
     assert set(V.PARAMETERS) == {f for f in V.IdPhiParams.__dataclass_fields__}
     assert all(m["source"] and m["doc"] for m in V.PARAMETERS.values())
+
+
+def _dxdt_vectorised(t, x, window_s=0.5):
+    """The window search as first written (numpy over all samples per window, before the
+    compiled loop): the reference the compiled one must equal."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    n_x = x.size
+    out = np.full(n_x, np.nan)
+    dt = float(np.median(np.diff(t)))
+    n_w = max(3, V._samples(window_s, dt))
+    xc = x - x.mean()
+    j = np.arange(n_x, dtype=float)
+    p0 = np.concatenate([[0.0], np.cumsum(xc)])
+    p1 = np.concatenate([[0.0], np.cumsum(j * xc)])
+    p2 = np.concatenate([[0.0], np.cumsum(xc * xc)])
+    best = np.full(n_x, np.inf)
+    for n in range(3, min(n_w, n_x - 1) + 1):
+        i = np.arange(n, n_x)
+        xi = xc[i]
+        s0 = p0[i] - p0[i - n]
+        s2 = p2[i] - p2[i - n]
+        sk = i * s0 - (p1[i] - p1[i - n])
+        b = (xc[i - n] - xi) / n
+        sum_d2 = s2 - 2 * xi * s0 + n * xi * xi
+        sum_kd = sk - xi * n * (n + 1) / 2
+        mse = (sum_d2 - 2 * b * sum_kd + b * b * n * (n + 1) * (2 * n + 1) / 6) / n
+        prev = best[i]
+        tol = 1e-12 * (1.0 + np.abs(np.where(np.isinf(prev), 0.0, prev)))
+        better = mse < prev - tol
+        best[i[better]] = mse[better]
+        out[i[better]] = -b[better] / dt
+    return out
+
+
+@pytest.mark.parametrize("rate, n", [(30.0, 200), (60.0, 50), (500.0, 1200), (30.0, 5)])
+def test_the_compiled_window_search_equals_the_vectorised_one(rate, n):
+    rng = np.random.default_rng(int(rate) + n)
+    t = np.arange(n) / rate
+    x = np.cumsum(rng.normal(0.0, 1.0, n)) + 3.0 * np.sin(2.0 * t)
+    np.testing.assert_array_equal(V.dxdt(t, x, smooth_s=0), _dxdt_vectorised(t, x))
