@@ -60,15 +60,17 @@ def test_ci_runs_exactly_the_readmes_test_command(root):
     import re
 
     readme = (root / "README.md").read_text()
-    m = re.search(r'pip install -e "\.\[test\]" && (python -m pytest[^#\n]*?)\s*(#|\n)', readme)
-    assert m, "README.md: no `pip install -e \".[test]\" && python -m pytest ...` line"
-    command = m.group(1).strip()
+    m = re.search(r'pip install -e "\.\[(test[a-z,]*)\]" && (python -m pytest[^#\n]*?)\s*(#|\n)',
+                  readme)
+    assert m, "README.md: no `pip install -e \".[test,...]\" && python -m pytest ...` line"
+    extras, command = m.group(1), m.group(2).strip()
     ci = [line.strip() for line in (root / ".ci" / "run").read_text().splitlines()
           if line.strip().startswith("python -m pytest")]
     assert ci == [command], (ci, command)
     assert "--durations=15" in command
     ci_text = (root / ".ci" / "run").read_text()
     assert "-m venv" in ci_text and "ruff check ." in ci_text
+    assert f'-e ".[{extras}]"' in ci_text, "CI installs the README's extras"
 
 
 @pytest.mark.parametrize("cls", [AgentParams, RewardParams])
