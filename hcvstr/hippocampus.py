@@ -69,6 +69,12 @@ __all__ = [
     "replay",
     "replay_full",
     "replay_plus",
+    "replay_prioritised",
+    "model_target",
+    "nearness",
+    "prioritise",
+    "pq_push",
+    "pq_pop",
     "store_untried",
     "terminal_belief",
     "volatility_update",
@@ -95,6 +101,13 @@ class Model(NamedTuple):
     vol: np.ndarray          #: (3,) float64, the clock, m̄_T, terminal outcomes met (volatility)
     pred_next: np.ndarray    #: (n_states, 8) int64, s' of the one outcome (-1 ends, -2 several)
     pred_reward: np.ndarray  #: (n_states, 8) float64, the reward of the most probable outcome
+    pq_pair: np.ndarray      #: (n_states * 8,) int64, the replay queue's heap of pairs s * 8 + a
+    pq_key: np.ndarray       #: (n_states * 8,) float64, their keys (priority × nearness)
+    pq_raw: np.ndarray       #: (n_states * 8,) float64, their priorities |target − Q|
+    pq_pos: np.ndarray       #: (n_states * 8,) int64, each pair's place in the heap (-1: none)
+    pq_n: np.ndarray         #: (1,) int64, entries in the heap
+    near: np.ndarray         #: (n_states,) float64, nearness γ^d to the rat (scratch)
+    bfs: np.ndarray          #: (n_states,) int64, the breadth-first search's queue (scratch)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -418,6 +431,233 @@ def replay_plus(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp
         td_update(Q, s, a, target, alpha)
 
 
+# ----------------------------------------------------------------------------------------------
+# Prioritised replay (replay_order = "prioritised")
+# ----------------------------------------------------------------------------------------------
+
+@njit(cache=True, inline="always")
+def model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next, pred_reward, last_seen,
+                 vol, tau, gamma):
+    """The model's expected backup of a tried (s, a): Σ_k P(k|s,a)·[r_k + γ·max Q(s'_k, ·)].
+
+    A terminal outcome contributes its reward belief (:func:`terminal_belief`) and no γ term;
+    a pair with one outcome is read from its compact copy (:func:`predict`). The target of
+    :func:`replay_full`, and the one a prioritised replay's priority is measured against.
+    """
+    nxt = pred_next[s, a]
+    if nxt >= 0:
+        return pred_reward[s, a] + gamma * max_q(Q, nxt)
+    if nxt == -1:
+        return belief(pred_reward[s, a], s, a, last_seen, vol, tau)
+    acc = 0.0
+    for k in range(counts.shape[2]):
+        c = counts[s, a, k]
+        if c > 0:
+            if done_m[s, a, k]:
+                acc += c * terminal_belief(s, a, k, reward, last_seen, vol, tau)
+            else:
+                acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
+    return acc / total[s, a]
+
+
+@njit(cache=True, inline="always")
+def _pq_before(i, j, pq_pair, pq_key):
+    """Whether heap entry i comes out before entry j: a larger key, or on a tie the lower pair."""
+    return pq_key[i] > pq_key[j] or (pq_key[i] == pq_key[j] and pq_pair[i] < pq_pair[j])
+
+
+@njit(cache=True, inline="always")
+def _pq_swap(i, j, pq_pair, pq_key, pq_raw, pq_pos):
+    pi, pj = pq_pair[i], pq_pair[j]
+    pq_pair[i], pq_pair[j] = pj, pi
+    pq_key[i], pq_key[j] = pq_key[j], pq_key[i]
+    pq_raw[i], pq_raw[j] = pq_raw[j], pq_raw[i]
+    pq_pos[pj] = i
+    pq_pos[pi] = j
+
+
+@njit(cache=True)
+def _pq_up(i, pq_pair, pq_key, pq_raw, pq_pos):
+    while i > 0:
+        parent = (i - 1) >> 1
+        if not _pq_before(i, parent, pq_pair, pq_key):
+            return
+        _pq_swap(i, parent, pq_pair, pq_key, pq_raw, pq_pos)
+        i = parent
+
+
+@njit(cache=True)
+def _pq_down(i, n, pq_pair, pq_key, pq_raw, pq_pos):
+    while True:
+        best = i
+        left = 2 * i + 1
+        if left < n and _pq_before(left, best, pq_pair, pq_key):
+            best = left
+        if left + 1 < n and _pq_before(left + 1, best, pq_pair, pq_key):
+            best = left + 1
+        if best == i:
+            return
+        _pq_swap(i, best, pq_pair, pq_key, pq_raw, pq_pos)
+        i = best
+
+
+@njit(cache=True)
+def pq_push(pair, raw, key, pq_pair, pq_key, pq_raw, pq_pos, pq_n):
+    """Queue ``pair`` (s * 8 + a) with priority ``raw`` and heap key ``key``.
+
+    A pair already queued keeps one entry: its priority and key become the new ones if the new
+    key is larger (Sutton & Barto 2018, §8.4: the higher priority stands), else it is unchanged.
+    The heap holds each pair at most once, so n_states × 8 entries always suffice.
+    """
+    i = pq_pos[pair]
+    if i >= 0:
+        if key > pq_key[i]:
+            pq_key[i] = key
+            pq_raw[i] = raw
+            _pq_up(i, pq_pair, pq_key, pq_raw, pq_pos)
+        return
+    i = pq_n[0]
+    pq_n[0] = i + 1
+    pq_pair[i] = pair
+    pq_key[i] = key
+    pq_raw[i] = raw
+    pq_pos[pair] = i
+    _pq_up(i, pq_pair, pq_key, pq_raw, pq_pos)
+
+
+@njit(cache=True)
+def pq_pop(pq_pair, pq_key, pq_raw, pq_pos, pq_n):
+    """Remove and return the first pair of the queue (the caller checks it is not empty)."""
+    top = pq_pair[0]
+    pq_pos[top] = -1
+    n = pq_n[0] - 1
+    pq_n[0] = n
+    if n > 0:
+        last = pq_pair[n]
+        pq_pair[0] = last
+        pq_key[0] = pq_key[n]
+        pq_raw[0] = pq_raw[n]
+        pq_pos[last] = 0
+        _pq_down(0, n, pq_pair, pq_key, pq_raw, pq_pos)
+    return top
+
+
+@njit(cache=True)
+def prioritise(s, a, Q, succ, counts, total, reward, done_m, pred_next, pred_reward, last_seen,
+               vol, tau, gamma, theta, pq_pair, pq_key, pq_raw, pq_pos, pq_n):
+    """Queue a real step's pair (s, a) for prioritised replay if its priority exceeds θ.
+
+    The priority is |target − Q(s, a)|, the model's expected backup (:func:`model_target`)
+    against the value after the real update; a collision's self-loop is the pair's outcome
+    like any other. Its key is the priority itself until the next replay weighs it by nearness
+    (:func:`replay_prioritised`). Called after every encoded real step (``replay_order =
+    "prioritised"``), before the step's replay.
+    """
+    if total[s, a] == 0:
+        return
+    p = abs(model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next, pred_reward,
+                         last_seen, vol, tau, gamma) - Q[s, a])
+    if p > theta:
+        pq_push(s * 8 + a, p, p, pq_pair, pq_key, pq_raw, pq_pos, pq_n)
+
+
+@njit(cache=True)
+def nearness(ref, gamma, succ, counts, total, done_m, near, bfs):
+    """Nearness γ^d of every state to ``ref``: d the fewest steps the model knows from ``ref``.
+
+    A breadth-first search from ``ref`` over the transitions the model has seen (every outcome
+    with a count, collisions and trial ends excepted); a state it cannot reach gets 0.
+    Deterministic: the search's order is the action and slot order.
+    """
+    ns = near.shape[0]
+    for i in range(ns):
+        near[i] = -1.0
+    near[ref] = 1.0
+    head = 0
+    tail = 1
+    bfs[0] = ref
+    while head < tail:
+        s = bfs[head]
+        head += 1
+        w = near[s] * gamma
+        for a in range(8):
+            if total[s, a] == 0:
+                continue
+            for k in range(counts.shape[2]):
+                if counts[s, a, k] > 0 and not done_m[s, a, k]:
+                    s2 = succ[s, k]
+                    if s2 >= 0 and near[s2] < 0.0:
+                        near[s2] = w
+                        bfs[tail] = s2
+                        tail += 1
+    for i in range(ns):
+        if near[i] < 0.0:
+            near[i] = 0.0
+
+
+@njit(cache=True)
+def replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_next,
+                       pred_reward, last_seen, vol, tau, alpha, gamma, full, theta, use_near,
+                       ref, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, bfs, rng):
+    """Prioritised sweeping (Moore & Atkeson 1993; Peng & Williams 1993; Sutton & Barto 2018, §8.4).
+
+    Up to ``n`` backups (``n_plan`` is a ceiling: the replay stops sooner when the queue is
+    empty or its first key is at most θ), each of the queued pair with the largest key:
+
+    1. pop (s, a); back it up as :func:`replay_full` (``full``) or :func:`replay` does, at α_r;
+    2. for every predecessor (s̄, ā) the model has seen lead to s (an outcome slot k with
+       N(s̄, ā, k) > 0 and s̄ → s through k; found through the slot of the opposite displacement,
+       so no list of predecessors is kept), priority P = |target(s̄, ā) − Q(s̄, ā)| with the
+       model's expected target (:func:`model_target`); queue it if P > θ.
+
+    The key of a queued pair is P, or with ``use_near`` (``replay_nearness = "discounted"``)
+    P·γ^d(s̄), d the fewest steps the model knows from ``ref`` (the rat's state; at a trial's
+    end its start) to s̄ (:func:`nearness`; 0 where it knows no way): a Mattar & Daw (2018)
+    flavour of need, not their gain × need. The nearness is measured once per call and every
+    queued key re-weighed with it. Ties of keys go to the lower pair index s * 8 + a; the
+    generator is read only to draw one outcome of a pair with several (sample backups), as in
+    :func:`replay`. The queue lives in the model's arrays (``pq_*``) and persists across calls.
+    """
+    if use_near:
+        nearness(ref, gamma, succ, counts, total, done_m, near, bfs)
+        m = pq_n[0]
+        for i in range(m):
+            pq_key[i] = pq_raw[i] * near[pq_pair[i] >> 3]
+        for i in range((m >> 1) - 1, -1, -1):
+            _pq_down(i, m, pq_pair, pq_key, pq_raw, pq_pos)
+    for _ in range(n):
+        if pq_n[0] == 0 or pq_key[0] <= theta:
+            return
+        p = pq_pop(pq_pair, pq_key, pq_raw, pq_pos, pq_n)
+        s = p >> 3
+        a = p & 7
+        if total[s, a] == 0:
+            continue                                   # forgotten since queued (a lesion)
+        if full or not multi[s, a]:
+            target = model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next,
+                                  pred_reward, last_seen, vol, tau, gamma)
+        else:                                          # one outcome drawn from the counts
+            k = sample_slot(s, a, counts, total, best_slot, rng.random())
+            if done_m[s, a, k]:
+                target = terminal_belief(s, a, k, reward, last_seen, vol, tau)
+            else:
+                target = reward[s, a, k] + gamma * max_q(Q, succ[s, k])
+        td_update(Q, s, a, target, alpha)
+        for k in range(9):
+            sb = succ[s, 8 - k]                        # the state s is reached from through k
+            if sb < 0 or succ[sb, k] != s:
+                continue
+            for ab in range(8):
+                if counts[sb, ab, k] == 0 or done_m[sb, ab, k]:
+                    continue
+                pb = abs(model_target(sb, ab, Q, succ, counts, total, reward, done_m,
+                                      pred_next, pred_reward, last_seen, vol, tau, gamma)
+                         - Q[sb, ab])
+                if pb > theta:
+                    key = pb * near[sb] if use_near else pb
+                    pq_push(sb * 8 + ab, pb, key, pq_pair, pq_key, pq_raw, pq_pos, pq_n)
+
+
 class SweepScratch(NamedTuple):
     """The working arrays of :func:`sweep` (one set per rat and episode)."""
 
@@ -668,6 +908,14 @@ class Hippocampus:
         (:func:`predict`): its state (−1: it ends the episode; −2: several outcomes seen) and
         its last reward. Derived from the arrays above (measured: Dyna-Q 1.6× faster than reading
         the full model, the sweep presets 1.1–1.35×).
+    pq_pair, pq_key, pq_raw, pq_pos, pq_n : ndarray
+        Prioritised replay's queue (``replay_order = "prioritised"``): a binary max-heap of at
+        most one entry per (s, a), its first ``pq_n[0]`` entries the pairs ``s * 8 + a``, their
+        keys and priorities; ``pq_pos`` each pair's place in the heap (-1: not queued). Empty
+        and unused under uniform replay (:func:`replay_prioritised`).
+    near, bfs : ndarray, shape (n_states,)
+        Scratch of the nearness γ^d to the rat (``replay_nearness = "discounted"``,
+        :func:`nearness`).
     """
 
     def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
@@ -691,6 +939,13 @@ class Hippocampus:
         self.vol = np.zeros(3, dtype=np.float64)
         self.pred_next = np.full((ns, 8), -1, dtype=np.int64)
         self.pred_reward = np.zeros((ns, 8), dtype=np.float64)
+        self.pq_pair = np.zeros(ns * 8, dtype=np.int64)
+        self.pq_key = np.zeros(ns * 8, dtype=np.float64)
+        self.pq_raw = np.zeros(ns * 8, dtype=np.float64)
+        self.pq_pos = np.full(ns * 8, -1, dtype=np.int64)
+        self.pq_n = np.zeros(1, dtype=np.int64)
+        self.near = np.zeros(ns, dtype=np.float64)
+        self.bfs = np.zeros(ns, dtype=np.int64)
         if silenced is not None:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 
@@ -756,7 +1011,8 @@ class Hippocampus:
         """The learned state as one :class:`Model` (the arrays themselves, not copies)."""
         return Model(self.counts, self.total, self.best_slot, self.multi, self.reward, self.done,
                      self.r_hat, self.exp_pair, self.n_exp, self.alive_cell, self.last_seen,
-                     self.vol, self.pred_next, self.pred_reward)
+                     self.vol, self.pred_next, self.pred_reward, self.pq_pair, self.pq_key,
+                     self.pq_raw, self.pq_pos, self.pq_n, self.near, self.bfs)
 
     @property
     def n_experienced(self) -> int:

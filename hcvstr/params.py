@@ -96,6 +96,7 @@ READ_BY: dict[str, str] = {
              "the model's r̂)",
     "model-news": "the presets that sweep or replay (they read the model's reward beliefs)",
     "replay": "the presets that replay (Dyna)",
+    "replay-no-bonus": "the presets that replay without Dyna-Q+'s bonus",
     "sweep": "the presets that sweep",
     "sweep-vstr-lesion": "the presets that sweep, with a ventral_striatum lesion",
     "gate": "the presets whose certainty gates the choice (the sweep's, or, for gated-no-sweep "
@@ -274,6 +275,36 @@ class AgentParams:
                                         "the learned map, so the map's news, an emptied arm, "
                                         "reaches the habit values within one replay pass); "
                                         "unset: alpha")
+    replay_order: str = _p("uniform", area="hippocampus", read_by="replay-no-bonus", note="I",
+                           symbol="", units="", check="choice:uniform|prioritised",
+                           example='"prioritised"', literal="uniform",
+                           doc="which pairs a replay backs up: uniformly drawn experienced pairs "
+                               "(Dyna, the paper's Algorithm 2: literal), or prioritised sweeping "
+                               "(Moore & Atkeson 1993; Peng & Williams 1993; Sutton & Barto "
+                               "2018, §8.4): each real step queues its pair with priority "
+                               "P = |target − Q(s, a)| (the model's expected backup) if P > θ; a "
+                               "replay pops the pair with the largest priority (ties: the lower "
+                               "s·8 + a), backs it up as replay_backup says, and queues every "
+                               "predecessor the model has seen lead to s whose P > θ; n_plan is "
+                               "a ceiling, the replay stops when the queue is empty (the queue "
+                               "persists; Dyna-Q+ keeps uniform draws)")
+    replay_nearness: str = _p("none", area="hippocampus", read_by="replay-no-bonus", note="I",
+                              read_when={"replay_order": "prioritised"},
+                              symbol="γ^d", units="", check="choice:none|discounted",
+                              example='"discounted"', literal="none",
+                              doc="weight of a queued pair's priority by its state's nearness to "
+                                  "the rat: none, or γ^d with d the fewest steps the learned map "
+                                  "knows from the rat's state (at a trial's end, its start) to "
+                                  "that state, 0 where it knows no way, re-measured at each "
+                                  "replay (a flavour of Mattar & Daw 2018's need, not their "
+                                  "gain × need); a pair is replayed while P·γ^d > θ")
+    priority_threshold: float = _p(0.001, area="hippocampus", read_by="replay-no-bonus",
+                                   note="I", read_when={"replay_order": "prioritised"},
+                                   symbol="θ", units="reward", check="float>=0",
+                                   example="0.001",
+                                   doc="priority a pair must exceed to be queued and replayed "
+                                       "(prioritised replay; 0.001: a hundredth of the default "
+                                       "step cost R_0)")
     certain_choice: str = _p("greedy-if-paid", area="ventral striatum", read_by="gate", note="I",
                              symbol="", units="",
                              check="choice:greedy|epsilon-greedy|greedy-if-paid|scaled-epsilon"
@@ -516,6 +547,10 @@ class Settings(NamedTuple):
     certain_paid: bool = False    #: certain_choice "...-if-paid": certain counts after paid trials
     certain_scaled: bool = False  #: certain_choice "scaled-epsilon...": ε_k·(1 − c) when certain
     gate_q: bool = False      #: a preset without sweeps gated on the certainty of V(s_t, ·)
+    # -- prioritised replay (off: uniform draws) -----------------------------------------------
+    prioritised: bool = False     #: replay_order "prioritised": prioritised sweeping
+    nearness: bool = False        #: replay_nearness "discounted": priority × γ^d to the rat
+    priority_thr: float = 0.0     #: θ, the priority a pair must exceed to be queued and replayed
 
 
 T = TypeVar("T")

@@ -95,9 +95,11 @@ from .hippocampus import (
     encode,
     forget,
     predict,
+    prioritise,
     replay,
     replay_full,
     replay_plus,
+    replay_prioritised,
     store_untried,
     sweep,
     sweep_scratch,
@@ -316,19 +318,28 @@ class Recorder(NamedTuple):
 
 @njit(cache=True, inline="always")
 def _plan(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next, pred_reward,
-          exp_pair, n_exp, last_seen, vol, st, dyna_plus, rng):
+          exp_pair, n_exp, last_seen, vol, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, bfs, ref,
+          st, dyna_plus, rng):
     """Dyna's ``n`` planning updates of Q from the hippocampal model: the one replay dispatch.
 
     Dyna-Q+ (``dyna_plus``: ``st.dyna_plus``, or a variant's constant) replays with its bonus
     (:func:`~hcvstr.hippocampus.replay_plus`, sample or full backups), otherwise full backups
     (``st.full_backup``, :func:`~hcvstr.hippocampus.replay_full`) or sample backups
     (:func:`~hcvstr.hippocampus.replay`), each at ``st.replay_alpha`` (the real updates read
-    ``st.alpha``).
+    ``st.alpha``). With ``st.prioritised`` (``replay_order = "prioritised"``; never with
+    Dyna-Q+) the ``n`` backups are a ceiling of prioritised sweeping
+    (:func:`~hcvstr.hippocampus.replay_prioritised`) over the model's queue (``pq_*``), its
+    nearness measured from state ``ref``.
     """
     if dyna_plus:
         replay_plus(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, exp_pair, n_exp,
                     last_seen, vol, st.vol_tau, st.replay_alpha, st.gamma, st.kappa,
                     st.full_backup, rng)
+    elif st.prioritised:
+        replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
+                           pred_next, pred_reward, last_seen, vol, st.vol_tau, st.replay_alpha,
+                           st.gamma, st.full_backup, st.priority_thr, st.nearness, ref, pq_pair,
+                           pq_key, pq_raw, pq_pos, pq_n, near, bfs, rng)
     elif st.full_backup:
         replay_full(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next,
                     pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha,
@@ -447,7 +458,8 @@ def _episode_loop(general: bool):
         mv_origin, mv_unit, mv_len, mv_size, mv_speed, mv_off, mv_dir, mv_acc, occ = movers
         Q, V, scale, outcome = values
         counts, total, best_slot, multi, reward_m, done_m, r_hat, exp_pair, n_exp, alive_cell, \
-            last_seen, vol, pred_next, pred_reward = model
+            last_seen, vol, pred_next, pred_reward, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, \
+            bfs = model
         rec_state = rec.state
         rec_action = rec.action
         rec_reward = rec.reward
@@ -584,6 +596,7 @@ def _episode_loop(general: bool):
             if not learn_q and st.beta_td:
                 rpe = r - r_hat[s, a]  # the model's reward prediction error, before encoding
             # -- hippocampus: encode the transition (the lesion gate is inside) ------------------
+            seed = False             # prioritised replay: queue this step's pair
             if encodes:
                 k = STAY_SLOT if hit else ACTION_SLOT[a]
                 first = dyna_plus and total[s, a] == 0   # read before encode() and forget()
@@ -597,6 +610,7 @@ def _episode_loop(general: bool):
                             pred_reward)
                 if dyna_plus and encoded:
                     store_untried(s, a, first, total, r_hat, exp_pair, n_exp)
+                seed = st.prioritised and encoded
                 if st.volatile:
                     if encoded:
                         volatility_update(s, a, r, done, last_seen, vol, rate)
@@ -617,10 +631,15 @@ def _episode_loop(general: bool):
                         pr = r
                     elif st.beta_td:
                         scale_update(scale, delta, r, rate)
+                if seed:
+                    prioritise(s, a, Q, succ, counts, total, reward_m, done_m, pred_next,
+                               pred_reward, last_seen, vol, st.vol_tau, st.gamma,
+                               st.priority_thr, pq_pair, pq_key, pq_raw, pq_pos, pq_n)
                 if st.plan_per_step:
                     _plan(st.n_plan, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                          pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st,
-                          dyna_plus, rng)
+                          pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, pq_pair,
+                          pq_key, pq_raw, pq_pos, pq_n, near, bfs,
+                          offset + start_cell if done else s2, st, dyna_plus, rng)
             elif st.beta_td:           # no habit values: the scale follows the model's errors
                 scale_update(scale, rpe if rpe == rpe else r, r, rate)
             cell = new_cell
@@ -634,7 +653,8 @@ def _episode_loop(general: bool):
             outcome_update(outcome, ended, r_end, rate)
         if learn_q and (st.plan_per_episode or (st.plan_after_goal and reached)):
             _plan(st.n_plan * steps, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                  pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st, dyna_plus, rng)
+                  pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, pq_pair, pq_key, pq_raw,
+                  pq_pos, pq_n, near, bfs, offset + start_cell, st, dyna_plus, rng)
         out[S_STEPS] = steps
         out[S_REACHED] = 1.0 if reached else 0.0
         out[S_RETURN] = ret
@@ -952,6 +972,10 @@ class Rat:
         # Dyna-Q+: only a rat that replays has a bonus to add
         self.dyna_plus = pre.exploration_bonus and (self.plan_per_step or self.plan_per_episode
                                                     or self.plan_after_goal)
+        # prioritised replay: a rat that replays without Dyna-Q+'s bonus (which keeps uniform
+        # draws over its store of untried actions too)
+        self.prioritised = p.replay_order == "prioritised" and not self.dyna_plus and (
+            self.plan_per_step or self.plan_per_episode or self.plan_after_goal)
         # the model is encoded only when something reads it: sweeps, replay, the model-based
         # backup, or decisions on r̂ (dorsal striatum lesioned); SARSA and Q-learning never do
         self.encodes = self.reads_model or pre.rule == RULE_EXPECTED or not self.learn_q
@@ -981,7 +1005,9 @@ class Rat:
             certain_scaled=p.certain_choice.startswith("scaled-epsilon"),
             gate_q=bool(self.gate_q),
             vte_sweep=p.vte_measure == "sweep", dyna_plus=bool(self.dyna_plus),
-            kappa=float(p.kappa), model_memory=int(p.model_memory))
+            kappa=float(p.kappa), model_memory=int(p.model_memory),
+            prioritised=bool(self.prioritised), nearness=p.replay_nearness == "discounted",
+            priority_thr=float(p.priority_threshold))
 
     # -- episodes ----------------------------------------------------------------------------------
     def run(self, goals: Sequence[str | int], *, epsilons: Sequence[float],

@@ -71,6 +71,7 @@ def condition(name: str, preset) -> str | None:
         "sweep": preset.sweeps,
         "gate": preset.certainty_gates,
         "replay": preset.plans,
+        "replay-no-bonus": preset.plans and not preset.exploration_bonus,
         "bonus": preset.exploration_bonus,
         "model-news": model_news,
         "model": True if model_news or preset.rule == RULE_EXPECTED else WITH_DS_LESION,

@@ -60,7 +60,8 @@ FLIPPED = {"sweep_successor": '"sample"', "sweep_branch_end": '"stop"', "sweep_v
            "certainty_form": '"margin"', "beta_scale": '"fixed"', "sweep_terminal": '"cached"',
            "volatility_tau": "0.0", "replay_backup": '"sample"', "certain_choice": '"greedy"',
            "vstr_lesion": '"stop-rule"', "vte_measure": '"sweep"', "plan_cadence": '"per-step"',
-           "max_depth": "3", "n_plan": "3"}
+           "max_depth": "3", "n_plan": "3", "replay_order": '"prioritised"',
+           "replay_nearness": '"discounted"'}
 #: The lesions the flipped parameters meet (the ventral-striatum lesion reads ``vstr_lesion``).
 FLIPPED_LESIONS = ("none", "hc-half", "vstr")
 LESIONS = {"none": None, "hc-half": "{ hippocampus = 0.5 }", "hc-all": "{ hippocampus = 1.0 }",

@@ -49,7 +49,8 @@ PROBES = {
     "replay_alpha": [0.2, None],
     "certain_choice": ["greedy", "greedy-if-paid", "scaled-epsilon", "epsilon-greedy"],
     "vstr_lesion": ["stop-rule", "evaluation"], "vte_measure": ["sweep"],
-    "kappa": [0.1, 0.0],
+    "kappa": [0.1, 0.0], "replay_order": ["prioritised", "uniform"],
+    "replay_nearness": ["discounted", "none"], "priority_threshold": [5.0, 0.0],
 }
 FIELDS = [f.name for f in dataclasses.fields(AgentParams)]
 _RUNS: dict = {}
