@@ -597,8 +597,9 @@ def nearness(ref, gamma, succ, counts, total, done_m, near, bfs):
 
 @njit(cache=True)
 def replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_next,
-                       pred_reward, last_seen, vol, tau, alpha, gamma, full, theta, use_near,
-                       ref, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, bfs, rng):
+                       pred_reward, exp_pair, n_exp, last_seen, vol, tau, alpha, gamma, full,
+                       theta, use_near, ref, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, bfs,
+                       rng):
     """Prioritised sweeping (Moore & Atkeson 1993; Peng & Williams 1993; Sutton & Barto 2018, §8.4).
 
     Up to ``n`` backups (``n_plan`` is a ceiling: the replay stops sooner when the queue is
@@ -614,7 +615,14 @@ def replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward, done
     P·γ^d(s̄), d the fewest steps the model knows from ``ref`` (the rat's state; at a trial's
     end its start) to s̄ (:func:`nearness`; 0 where it knows no way): a Mattar & Daw (2018)
     flavour of need, not their gain × need. The nearness is measured once per call and every
-    queued key re-weighed with it. Ties of keys go to the lower pair index s * 8 + a; the
+    queued key re-weighed with it.
+
+    News that no step brings: with volatile beliefs (``tau`` > 0) the reward belief of a
+    terminal outcome drifts with the time since it was sampled (:func:`terminal_belief`), so
+    before its backups each call re-measures the priority of every stored pair (``exp_pair``)
+    with a terminal outcome and queues those above θ; an arm known to be empty thus becomes
+    worth a backup again as uniform replay would find it. Ties of keys go to the lower pair
+    index s * 8 + a; the
     generator is read only to draw one outcome of a pair with several (sample backups), as in
     :func:`replay`. The queue lives in the model's arrays (``pq_*``) and persists across calls.
     """
@@ -625,6 +633,26 @@ def replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward, done
             pq_key[i] = pq_raw[i] * near[pq_pair[i] >> 3]
         for i in range((m >> 1) - 1, -1, -1):
             _pq_down(i, m, pq_pair, pq_key, pq_raw, pq_pos)
+    if tau > 0.0 and vol[2] > 0.0:                     # terminal beliefs drift: re-measure
+        for i in range(n_exp[0]):
+            p = exp_pair[i]
+            s = p >> 3
+            a = p & 7
+            nxt = pred_next[s, a]
+            if total[s, a] == 0 or nxt >= 0:
+                continue
+            if nxt == -2:
+                ends = False
+                for k in range(counts.shape[2]):
+                    if counts[s, a, k] > 0 and done_m[s, a, k]:
+                        ends = True
+                if not ends:
+                    continue
+            pb = abs(model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next,
+                                  pred_reward, last_seen, vol, tau, gamma) - Q[s, a])
+            if pb > theta:
+                key = pb * near[s] if use_near else pb
+                pq_push(p, pb, key, pq_pair, pq_key, pq_raw, pq_pos, pq_n)
     for _ in range(n):
         if pq_n[0] == 0 or pq_key[0] <= theta:
             return

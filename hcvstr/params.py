@@ -285,9 +285,11 @@ class AgentParams:
                                "P = |target − Q(s, a)| (the model's expected backup) if P > θ; a "
                                "replay pops the pair with the largest priority (ties: the lower "
                                "s·8 + a), backs it up as replay_backup says, and queues every "
-                               "predecessor the model has seen lead to s whose P > θ; n_plan is "
-                               "a ceiling, the replay stops when the queue is empty (the queue "
-                               "persists; Dyna-Q+ keeps uniform draws)")
+                               "predecessor the model has seen lead to s whose P > θ; with "
+                               "volatile beliefs (volatility_tau > 0) each replay first "
+                               "re-measures every stored pair that ends a trial, whose belief "
+                               "drifts with time; n_plan is a ceiling, the replay stops when the "
+                               "queue is empty (the queue persists; Dyna-Q+ keeps uniform draws)")
     replay_nearness: str = _p("none", area="hippocampus", read_by="replay-no-bonus", note="I",
                               read_when={"replay_order": "prioritised"},
                               symbol="γ^d", units="", check="choice:none|discounted",

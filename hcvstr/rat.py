@@ -337,9 +337,10 @@ def _plan(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_ne
                     st.full_backup, rng)
     elif st.prioritised:
         replay_prioritised(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m,
-                           pred_next, pred_reward, last_seen, vol, st.vol_tau, st.replay_alpha,
-                           st.gamma, st.full_backup, st.priority_thr, st.nearness, ref, pq_pair,
-                           pq_key, pq_raw, pq_pos, pq_n, near, bfs, rng)
+                           pred_next, pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau,
+                           st.replay_alpha, st.gamma, st.full_backup, st.priority_thr,
+                           st.nearness, ref, pq_pair, pq_key, pq_raw, pq_pos, pq_n, near, bfs,
+                           rng)
     elif st.full_backup:
         replay_full(n, Q, succ, counts, total, best_slot, multi, reward_m, done_m, pred_next,
                     pred_reward, exp_pair, n_exp, last_seen, vol, st.vol_tau, st.replay_alpha,

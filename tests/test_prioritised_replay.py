@@ -58,12 +58,12 @@ def _queue(hc):
     return m.pq_pair, m.pq_key, m.pq_raw, m.pq_pos, m.pq_n
 
 
-def _replay(world, hc, Q, n, *, theta=1e-3, use_near=False, ref=0, gamma=0.9):
+def _replay(world, hc, Q, n, *, theta=1e-3, use_near=False, ref=0, gamma=0.9, tau=0.0):
     m = hc.model
     replay_prioritised(n, Q, world.succ, m.counts, m.total, m.best_slot, m.multi, m.reward,
-                       m.done, m.pred_next, m.pred_reward, m.last_seen, m.vol, 0.0, 1.0, gamma,
-                       True, theta, use_near, ref, *_queue(hc), m.near, m.bfs,
-                       np.random.default_rng(0))
+                       m.done, m.pred_next, m.pred_reward, m.exp_pair, m.n_exp, m.last_seen,
+                       m.vol, tau, 1.0, gamma, True, theta, use_near, ref, *_queue(hc), m.near,
+                       m.bfs, np.random.default_rng(0))
 
 
 def test_queue_pops_largest_key_first_ties_to_the_lower_pair():
@@ -138,6 +138,23 @@ def test_nearness_reorders_the_queue(use_near, first):
     want = 10.0 if s == 2 else -0.1               # its model backup, α_r = 1, Q 0 elsewhere
     assert Q[s, a] == pytest.approx(want)
     assert np.count_nonzero(Q[np.isfinite(Q)]) == 1
+
+
+def test_drifting_terminal_beliefs_are_requeued():
+    """With volatility (τ > 0) an empty arm's belief drifts toward m̄_T with the time since it
+    was sampled: each replay re-measures the terminal pairs, so the drift is backed up although
+    no step brought it. Clock 100 steps, (2, E) last sampled at 0 with r = 0, m̄_T = 10, τ = 100:
+    belief 0 + (10 − 0)·(1 − e^−1) = 6.3212."""
+    world, hc, Q = _corridor()
+    m = hc.model
+    m.reward[2, E, :] = 0.0
+    m.pred_reward[2, E] = 0.0                 # the arm was found empty
+    m.vol[:] = (100.0, 10.0, 3.0)             # clock, m̄_T, terminal outcomes met
+    _replay(world, hc, Q, 1, tau=0.0)         # no volatility: nothing queued, nothing backed up
+    assert Q[2, E] == 0.0 and m.pq_n[0] == 0
+    _replay(world, hc, Q, 1, tau=100.0)
+    assert Q[2, E] == pytest.approx(10.0 * (1.0 - np.exp(-1.0)))
+    assert m.pq_n[0] == 1 and m.pq_pair[0] == 1 * 8 + E    # its predecessor, next
 
 
 # -- the rat ------------------------------------------------------------------------------
