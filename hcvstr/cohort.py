@@ -646,7 +646,7 @@ def _on_dask(client, protocol: Protocol, todo: list[int],
 
     futures = {client.submit(subject_job, protocol, s, pure=False): s for s in todo}
     try:
-        for f in dask_completed(futures):
+        for f in dask_completed(futures, loop=client.loop):   # not the default client's
             progress(protocol.n_episodes)
             yield futures[f], f.result()
     finally:
