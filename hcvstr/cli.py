@@ -4,7 +4,8 @@
 
     hcvstr run PROTOCOL [-o OUT.nc] [--subjects N] [--episodes-scale F] [--seed N]
                         [--jobs N] [--scheduler ADDRESS|local] [--force] [--quiet] [--strict]
-    hcvstr validate PROTOCOL [--strict]
+                        [--yes]
+    hcvstr validate PROTOCOL [--strict] [--probe | --no-probe]
     hcvstr list
     hcvstr params [PRESET] [--markdown] [--presets]
     hcvstr info RESULT.nc
@@ -113,10 +114,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="overwrite an existing output")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.add_argument("--strict", action="store_true", help=_STRICT_HELP)
+    run.add_argument("--yes", action="store_true",
+                     help="run a grid design that the probe estimates at more than a day")
 
     val = sub.add_parser("validate", help="check a protocol file and summarise it")
     val.add_argument("protocol", metavar="PROTOCOL")
     val.add_argument("--strict", action="store_true", help=_STRICT_HELP)
+    val.add_argument("--probe", action=argparse.BooleanOptionalAction, default=None,
+                     help="estimate the run time from a short probe run (default: for a "
+                          "protocol with [[grids]])")
 
     sub.add_parser("list", help="the shipped protocols, one line each")
 
@@ -255,6 +261,17 @@ def _run(args: argparse.Namespace) -> int:
         from .memory import check_fits
 
         check_fits(protocol, jobs=args.jobs)
+    if protocol.axes and not args.yes:      # a grid: refuse a design of more than a day
+        from .probe import REFUSE_ABOVE, duration, probe
+
+        jobs = args.jobs if args.scheduler in (None, "local") else 1
+        seconds = probe(protocol).estimate(protocol, jobs=jobs)
+        if seconds > REFUSE_ABOVE:
+            raise ConfigError(f"{protocol.source}: the design ({_design(protocol)}) would take "
+                              f"about {duration(seconds)} on {_n(jobs, 'process', 'es')} at a "
+                              "short probe's speed, more than a day; pass --yes to run it, or "
+                              "make it smaller (fewer axis values, --subjects, "
+                              "--episodes-scale)")
     # the runner (xarray, pandas, the worker pools) only for a valid protocol: a bad one is
     # reported in half the time
     from .cohort import OutputError, WorkerDied, exit_at_next_interrupt, run_cohort
@@ -314,8 +331,46 @@ def _validate(args: argparse.Namespace) -> int:
     fit = (f"; {format_bytes(limit[0])} {limit[1]}: {_n(limit[0] // memory.total, 'rat')} at "
            "once fit (--jobs)" if limit is not None else "")
     print(f"  memory: one rat about {memory.describe()}{fit}")
+    print(f"  design: {_design(p)}")
+    for line in _grid_lines(p):
+        print(f"    {line}")
+    if args.probe or (args.probe is None and p.axes):
+        from .cohort import compile_status, compiled_code_is_cold
+        from .probe import duration, probe
+
+        sys.stdout.flush()
+        with compile_status(compiled_code_is_cold()):
+            run = probe(p)
+        serial = run.estimate(p)
+        print(f"  run time: about {duration(serial)} serially, "
+              f"{duration(run.estimate(p, jobs=2))} with --jobs 2 (an estimate: "
+              f"{_n(run.episodes, 'probe episode')} of one rat of {', '.join(run.groups)} took "
+              f"{run.seconds:.2f} s; early episodes are the longest, so a run is usually "
+              "faster)")
     print("\n".join(_parameter_lines(p)))
     return EXIT_OK
+
+
+def _design(protocol) -> str:
+    """``"7 groups × 10 rats × 300 episodes = 21000 rat-episodes"``."""
+    p = protocol
+    return (f"{_n(len(p.groups), 'group')} × {_n(p.subjects, 'rat')} × "
+            f"{_n(p.n_episodes, 'episode')} = {p.n_subjects * p.n_episodes} rat-episodes")
+
+
+def _grid_lines(protocol) -> list[str]:
+    """Per grid: its axes and values, and its points (the groups it expands to)."""
+    lines, hand = [], [g.name for g in protocol.groups if g.grid is None]
+    if protocol.axes and hand:
+        lines.append(f"written by hand: {', '.join(hand)}")
+    for grid in dict.fromkeys(g.grid for g in protocol.groups if g.grid is not None):
+        points = [g for g in protocol.groups if g.grid == grid]
+        axes = {k: list(dict.fromkeys(g.point[k] for g in points)) for k in points[0].point}
+        shape = " × ".join(str(len(v)) for v in axes.values())
+        values = "; ".join(f"{k} = [{', '.join(_toml(v) for v in vs)}]" for k, vs in axes.items())
+        lines.append(f"grid {grid}: {values} ({shape} = {_n(len(points), 'point')}): "
+                     f"{', '.join(g.name for g in points)}")
+    return lines
 
 
 def _parameter_lines(protocol) -> list[str]:
@@ -351,9 +406,9 @@ def _toml(value) -> str:
     return f'"{value}"' if isinstance(value, str) else repr(value)
 
 
-def _n(count: int, noun: str) -> str:
-    """``"1 phase"``, ``"2 phases"``."""
-    return f"{count} {noun}{'' if count == 1 else 's'}"
+def _n(count: int, noun: str, plural: str = "s") -> str:
+    """``"1 phase"``, ``"2 phases"`` (``_n(2, "process", "es")``: ``"2 processes"``)."""
+    return f"{count} {noun}{'' if count == 1 else plural}"
 
 
 def _list(args: argparse.Namespace) -> int:

@@ -30,13 +30,14 @@ import xarray as xr
 # hcvstr
 from . import __version__
 from .params import ConfigError
-from .protocol import Protocol
+from .protocol import Protocol, axis_coordinate
 from .provenance import dataset_attrs
 from .rat import History
 from .task import AREAS, SubjectRun
 from .worlds import ACTIONS, move_actions
 
-__all__ = ["Var", "VARIABLES", "CONVENTIONS", "RENAMED", "subject_dataset", "combine",
+__all__ = ["Var", "VARIABLES", "CONVENTIONS", "RENAMED", "grid_variables", "subject_dataset",
+           "combine",
            "write_atomic", "read", "upgrade_names", "run_key", "PartStore", "describe_result",
            "history_dataset", "lesion_label", "lesion_active", "action_flags"]
 
@@ -125,6 +126,47 @@ _FILL = {"int": -1, "float": np.nan}
 _DTYPES = {"int": np.int64, "float": np.float64, "bool": np.bool_, "str": np.str_}
 
 
+def grid_variables(protocol: Protocol) -> dict[str, tuple[str, Var]]:
+    """The coordinates of a protocol's grids on ``subject``, by name: (protocol key, Var).
+
+    ``grid`` (the grid of the subject's group, ``""`` for a group written by hand) and one per
+    axis, named :func:`~hcvstr.protocol.axis_coordinate` (``hippocampus`` for
+    ``lesion.hippocampus``, ``beta`` for ``beta``): float where every value of the axis is a
+    number (a bool as 0 or 1; NaN for the rows of groups outside the axis's grids), else str
+    (``""`` there). The ``algorithm`` axis is the ``algorithm`` coordinate every dataset has.
+    Empty for a protocol without grids (its dataset is as before grids).
+    """
+    if not protocol.axes:
+        return {}
+    out = {"grid": ("", Var(("subject",), "str", "grid whose point the subject's group is "
+                                                "(empty: a group written by hand)", ""))}
+    for key in protocol.axes:
+        name = axis_coordinate(key)
+        if name in VARIABLES:                   # algorithm: already a coordinate
+            continue
+        values = [g.point[key] for g in protocol.groups if key in g.point]
+        numeric = all(isinstance(v, (bool, int, float)) for v in values)
+        absent = "NaN" if numeric else "empty"
+        out[name] = (key, Var(("subject",), "float" if numeric else "str",
+                              f"grid axis {key}: its value at the subject's grid point "
+                              f"({absent}: a group outside the axis's grids)",
+                              "1" if numeric else ""))
+    return out
+
+
+def _grid_columns(protocol: Protocol, group) -> dict[str, np.ndarray]:
+    """The grid coordinates of one subject of ``group`` (:func:`grid_variables`)."""
+    cols = {}
+    for name, (key, var) in grid_variables(protocol).items():
+        value = (group.grid or "") if name == "grid" else group.point.get(key)
+        if var.dtype == "float":
+            value = np.nan if value is None else float(value)
+        elif value is None:
+            value = ""
+        cols[name] = np.array([value], dtype=_DTYPES[var.dtype])
+    return cols
+
+
 def action_flags(moves: int = 8) -> dict:
     """CF ``flag_values`` / ``flag_meanings`` of a move set's actions (8: N … NW; 4: N E S W)."""
     actions = move_actions(moves)
@@ -207,6 +249,7 @@ def subject_dataset(protocol: Protocol, run: SubjectRun) -> xr.Dataset:
         "vte_count": np.bincount(ev["episode"][ev["vte"]], minlength=n_episodes)[None],
         "correct": (ep["choice"] == ep["goal"])[None],
         "event_subject": np.full(ev["episode"].shape, subject, dtype=np.int64),
+        **_grid_columns(protocol, group),
     }
     for name in ("goal", "steps", "path_length", "reached_goal", "total_reward", "collisions",
                  "sweep_depth_mean", "certainty_mean", "deliberation_fraction", "choice",
@@ -316,6 +359,13 @@ def _build(protocol: Protocol, cols: dict[str, np.ndarray], attrs: dict) -> xr.D
         coords["area_name"] = ("area", np.array(AREAS, dtype=str),
                                {"long_name": "lesionable brain area"})
     data = {}
+    for name, (key, var) in grid_variables(protocol).items():
+        labels = {"long_name": var.long_name}
+        if var.dtype != "str":                  # CF: no units on strings
+            labels["units"] = var.units
+        if key:
+            labels["grid_axis"] = key
+        coords[name] = (var.dims, np.asarray(cols[name], dtype=_DTYPES[var.dtype]), labels)
     for name, var in VARIABLES.items():
         if name not in cols:
             continue
@@ -349,6 +399,8 @@ def combine(parts: list[xr.Dataset], protocol: Protocol) -> xr.Dataset:
                 a = padded
             arrays.append(a)
         cols[name] = np.concatenate(arrays)
+    for name in grid_variables(protocol):
+        cols[name] = np.concatenate([p[name].values for p in parts])
     p = protocol.agent
     created = datetime.now(timezone.utc).isoformat(timespec="seconds")
     attrs = {

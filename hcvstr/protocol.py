@@ -23,7 +23,9 @@ from __future__ import annotations
 
 # basic
 import dataclasses
+import hashlib
 import importlib.resources
+import itertools
 import math
 import re
 import warnings
@@ -71,6 +73,8 @@ __all__ = [
     "Phase",
     "Group",
     "Protocol",
+    "seed_head",
+    "axis_coordinate",
     "shipped_protocols",
     "resolve_protocol",
     "load_protocol",
@@ -81,7 +85,7 @@ __all__ = [
 #: repository's top-level ``protocols/`` folder, installed under that name).
 SHIPPED_DIR = Path(str(importlib.resources.files("hcvstr.protocols")))
 
-_TABLES = ("protocol", "maze", "agent", "phases", "groups", "cohort", "record")
+_TABLES = ("protocol", "maze", "agent", "phases", "groups", "grids", "cohort", "record")
 _PROTOCOL_KEYS = ("name", "description", "references")
 _REWARD_KEYS = tuple(f.name for f in dataclasses.fields(RewardParams))
 _MAZE_KEYS = ("layout", "moves", "movers") + _REWARD_KEYS
@@ -90,12 +94,17 @@ _AGENT_KEYS = ("algorithm",) + tuple(_AGENT_FIELDS)
 _PHASE_KEYS = ("name", "episodes", "goal", "goals", "switch", "cued_goals", "start",
                "trial_ends", "layout") + _REWARD_KEYS
 _SWITCH_KEYS = ("after_consecutive_correct", "every")
-_GROUP_KEYS = ("name", "agent", "lesion", "lesion_from", "rewards")
+_GROUP_KEYS = ("name", "agent", "lesion", "lesion_from", "rewards", "seed_key")
+_GRID_KEYS = ("name", "agent", "lesion", "lesion_from", "rewards", "axes")
 _COHORT_KEYS = ("subjects", "seed")
 _RECORD_KEYS = ("episodes",)
 _MOVER_KEYS = ("size", "track", "speed")
 _LESION_KEYS = ("hippocampus", "ventral_striatum", "dorsal_striatum")
 TRIAL_ENDS = ("at-goal", "at-choice")
+#: The keys a grid axis may vary: every ``[agent]`` key (``algorithm``: the preset), every reward
+#: key of ``[maze]``, a lesioned area (``lesion.hippocampus``) and ``lesion_from``.
+_AXIS_KEYS = (_AGENT_KEYS + _REWARD_KEYS + tuple(f"lesion.{a}" for a in _LESION_KEYS)
+              + ("lesion_from",))
 
 
 def _examples() -> dict[str, dict[str, str]]:
@@ -124,7 +133,12 @@ def _examples() -> dict[str, dict[str, str]]:
                        "layout": layout, **rewards},
         "[[groups]]": {"name": '"sham"', "agent": '{ algorithm = "sarsa" }',
                        "lesion": "{ hippocampus = 1.0 }", "lesion_from": '"test"',
-                       "rewards": "{ explore = { r_goal = 0.0 } }"},
+                       "rewards": "{ explore = { r_goal = 0.0 } }",
+                       "seed_key": '"dose-hippocampus=0.5"'},
+        "[[grids]]": {"name": '"dose"', "agent": '{ algorithm = "sarsa" }',
+                      "lesion": "{ ventral_striatum = true }", "lesion_from": '"test"',
+                      "rewards": "{ explore = { r_goal = 0.0 } }",
+                      "axes": "{ lesion.hippocampus = [0.0, 0.5, 1.0] }"},
         "[cohort]": {"subjects": "10", "seed": "2024"},
         "[record]": {"episodes": "[0, -1]"},
     }
@@ -183,6 +197,10 @@ def misplaced_hint(key: str, path: Key) -> str | None:
             examples.append(f"for this group alone rewards = {{ <phase> = {{ {key} = {value} }} }}")
         elif "a group's lesion" in homes:
             examples = [e.removeprefix("[[groups]] ") for e in examples]
+    if len(path) == 2 and path[0] == "grids" and (key in _AXIS_KEYS or key in _LESION_KEYS):
+        axis = f"lesion.{key}" if key in _LESION_KEYS else key
+        value = _axis_example(axis)
+        examples.append(f"as an axis of this grid axes.{axis} = [{value}, ...]")
     return (f"{key} is {' or '.join(_a(h) for h in homes)}, not {_here(path)} "
             f"(e.g. {', or '.join(examples)})")
 
@@ -254,7 +272,10 @@ class Group:
     lesion); None: from the first trial of the run. ``rewards`` maps a phase name to this
     group's overrides of reward keys in that phase (``rewards = { <phase> = { r_goal = 0.0 } }``,
     values checked and converted), applied over :meth:`Protocol.phase_rewards` by
-    :meth:`Protocol.group_rewards`.
+    :meth:`Protocol.group_rewards`. ``seed_key`` (a grid point's name, or a hand-written
+    group's ``seed_key``) makes the subjects' seeds depend on that text instead of the group's
+    position (:meth:`spawn_head`). A point of a ``[[grids]]`` table has its ``grid``'s name and
+    its ``point``: the value of each axis (protocol key to converted value, in axis order).
     """
 
     name: str
@@ -263,12 +284,48 @@ class Group:
     lesion: Lesion
     lesion_from: str | None = None
     rewards: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    seed_key: str | None = None
+    grid: str | None = None
+    point: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def lesion_phase(self, phases: Sequence[Phase]) -> int:
         """Index of the phase at which the lesion begins (0 without ``lesion_from``)."""
         if self.lesion_from is None:
             return 0
         return [p.name for p in phases].index(self.lesion_from)
+
+    def spawn_head(self, index: int) -> int:
+        """The first entry of this group's subjects' ``SeedSequence`` spawn key.
+
+        The group's position ``index`` in the protocol (as every group before grids), or, for a
+        group with a ``seed_key`` (every grid point has one: its name), :func:`seed_head` of
+        that key, which depends on nothing else: so a grid's points keep their runs when the
+        grid grows.
+        """
+        return index if self.seed_key is None else seed_head(self.seed_key)
+
+
+def seed_head(seed_key: str) -> int:
+    """The spawn-key head of a group's ``seed_key``: a stable 64-bit hash of the text.
+
+    The first 8 bytes of the SHA-256 digest of the key's UTF-8 bytes, read as a little-endian
+    unsigned integer, with bit 63 set: numpy's :class:`~numpy.random.SeedSequence` then reads
+    it as two 32-bit words, so the spawn key ``(head, subject)`` is three words long and never
+    equals a position-based key ``(group, subject)`` (two words). Python's ``hash`` is salted
+    per process and is never used.
+
+    Examples
+    --------
+    >>> seed_head("dose-hippocampus=0.5") == seed_head("dose-hippocampus=0.5") >= 2 ** 63
+    True
+    """
+    digest = hashlib.sha256(seed_key.encode("utf-8")).digest()
+    return int.from_bytes(digest[:8], "little") | (1 << 63)
+
+
+def axis_coordinate(key: str) -> str:
+    """The dataset coordinate of a grid axis: the key without ``lesion.`` (``hippocampus``)."""
+    return key.removeprefix("lesion.")
 
 
 @dataclass(frozen=True)
@@ -328,6 +385,15 @@ class Protocol:
     cues: tuple[str, ...] = ()
     episodes_scale: float = 1.0
     moves: int = 8
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The grid axes of the protocol (protocol keys, ``lesion.hippocampus``), in order.
+
+        Every axis of every ``[[grids]]`` table, in the order written (an axis of two grids
+        once); empty without grids.
+        """
+        return tuple(dict.fromkeys(k for g in self.groups for k in g.point))
 
     @property
     def n_episodes(self) -> int:
@@ -683,8 +749,11 @@ def parse_protocol(text: str, *, source: str = "protocol",
              required={"protocol": '[protocol] name = "tmaze"',
                        "maze": '[maze] layout = """..."""',
                        "phases": '[[phases]] name = "goal-A", episodes = 50, goal = "A"',
-                       "groups": '[[groups]] name = "sham"',
                        "cohort": "[cohort] subjects = 10, seed = 2024"})
+    if "groups" not in data and "grids" not in data:
+        raise ck.error((), "missing key 'groups' (e.g. [[groups]] name = \"sham\", or a "
+                           '[[grids]] table: [[grids]] name = "dose", '
+                           "axes.lesion.hippocampus = [0.0, 0.5, 1.0])")
 
     meta = data["protocol"]
     ck.table(meta, ("protocol",), _PROTOCOL_KEYS, 'name = "tmaze-reversal"',
@@ -702,8 +771,17 @@ def parse_protocol(text: str, *, source: str = "protocol",
     agent = PRESETS[algorithm].params(_params(ck, agent_table, ("agent",)))
     maze_rewards = {k: v for k, v in data["maze"].items() if k in _REWARD_KEYS}
     phases, cues = _phases(ck, data["phases"], layout, _MazeSpec(maze_rewards, movers, moves))
-    groups = _groups(ck, data["groups"], algorithm, agent_table, phases)
-    _unread(ck, agent_table, data["groups"], groups, strict=strict)
+    groups: list[Group] = []
+    sources: list[dict[str, tuple[Key, Any]]] = []
+    if "groups" in data:
+        groups, sources = _groups(ck, data["groups"], algorithm, agent_table, phases)
+    if "grids" in data:                 # after the hand-written groups: their seeds stay
+        taken = {g.name: ("groups", i) for i, g in enumerate(groups)}
+        points, point_sources = _grids(ck, data["grids"], data["phases"], algorithm,
+                                       agent_table, phases, taken)
+        groups, sources = groups + points, sources + point_sources
+    groups = tuple(groups)
+    _unread(ck, agent_table, sources, groups, strict=strict)
     cohort = data["cohort"]
     ck.table(cohort, ("cohort",), _COHORT_KEYS, "subjects = 10",
              required={"subjects": "subjects = 10", "seed": "seed = 2024"})
@@ -771,27 +849,30 @@ def _misplaced_in(ck: _Checker, table: Any, path: Key, allowed: Sequence[str]) -
                 raise ck.error(path + (key,), hint)
 
 
-def _unread(ck: _Checker, agent: Mapping, raw_groups: Sequence[Mapping],
+def _unread(ck: _Checker, agent: Mapping, sources: Sequence[Mapping[str, tuple[Key, Any]]],
             groups: Sequence[Group], *, strict: bool) -> None:
     """Warn (or, ``strict``, raise) for every agent key that no preset using it reads.
 
-    A key of a group's ``agent`` table is checked against that group's preset; a key of
-    ``[agent]``, shared by the groups, against the presets of the groups that take it from
-    there (not overriding it): it is unread only when none of them reads it.
+    A key of a group's ``agent`` table (or a grid's ``agent`` table or axis) is checked against
+    that group's preset; a key of ``[agent]``, shared by the groups, against the presets of the
+    groups that take it from there (not overriding it): it is unread only when none of them
+    reads it. ``sources``: per group, where each key of its own agent table is written (and
+    its value). A
+    grid's key is reported once, for its first point that does not read it.
     """
-    found = []
+    found, seen = [], set()
     for key, value in agent.items():
-        users = [g for g, raw in zip(groups, raw_groups, strict=True)
-                 if key not in raw.get("agent", {})]
+        users = [g for g, src in zip(groups, sources, strict=True) if key not in src]
         why = [why_unread(key, PRESETS[g.algorithm], g.algorithm, g.params) for g in users]
         if users and all(why):
             found.append((("agent", key), value, why))
-    for i, (g, raw) in enumerate(zip(groups, raw_groups, strict=True)):
-        for key, value in raw.get("agent", {}).items():
+    for g, src in zip(groups, sources, strict=True):
+        for key, (path, value) in src.items():
             why = why_unread(key, PRESETS[g.algorithm], g.algorithm, g.params) \
                 if key != "algorithm" else None
-            if why:
-                found.append((("groups", i, "agent", key), value, [why]))
+            if why and path not in seen:
+                seen.add(path)
+                found.append((path, value, [why]))
     for path, value, why in found:
         key = path[-1]
         presets = [w.removeprefix("by preset ") for w in why if w.startswith("by preset ")]
@@ -992,12 +1073,16 @@ def _switch(ck: _Checker, table: Mapping, path: Key, kind: str) -> Switch | None
 
 
 def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping,
-            phases: Sequence[Phase]) -> tuple[Group, ...]:
-    """The ``[[groups]]`` array: names, algorithm and parameter overrides, lesions."""
+            phases: Sequence[Phase]) -> tuple[list[Group], list[dict[str, tuple[Key, Any]]]]:
+    """The ``[[groups]]`` array: names, algorithm and parameter overrides, lesions.
+
+    Also, per group, where each key of its ``agent`` table is written and its value (for
+    :func:`_unread`).
+    """
     example = '[[groups]] name = "lesion", lesion = { hippocampus = 1.0 }'
     if not isinstance(raw, list) or not raw:
         raise ck.expect(("groups",), "at least one [[groups]] table", raw, example)
-    groups, names = [], set()
+    groups, names, sources = [], set(), []
     for i, table in enumerate(raw):
         path: Key = ("groups", i)
         ck.table(table, path, _GROUP_KEYS, example, required={"name": 'name = "sham"'})
@@ -1006,37 +1091,270 @@ def _groups(ck: _Checker, raw: Any, algorithm: str, agent: Mapping,
             raise ck.error(path + ("name",), f"group name {name!r} used twice; each group needs "
                                              'its own name (e.g. name = "lesion")')
         names.add(name)
-        override = table.get("agent", {})
-        ck.table(override, path + ("agent",), _AGENT_KEYS, 'agent = { algorithm = "sarsa" }')
-        override = dict(override)
-        group_algorithm = _algorithm(ck, override.pop("algorithm", algorithm),
-                                     path + ("agent", "algorithm"))
-        _params(ck, override, path + ("agent",))
-        # the keys written ([agent] and this group's) < the preset's own defaults < AgentParams'
-        params = PRESETS[group_algorithm].params({**agent, **override}, source=ck.source)
-        _misplaced_in(ck, table.get("lesion"), path + ("lesion",), _LESION_KEYS)
-        lesion = Lesion.from_mapping(table.get("lesion"),
-                                     source=f"{ck.where(path + ('lesion',))}: "
-                                            f"{_dotted(path + ('lesion',))}")
-        lesion_from = table.get("lesion_from")
-        if lesion_from is not None:
-            # not `names` (the group names seen so far) nor `example` (the groups' example)
-            phase_names = [p.name for p in phases]
-            listing = ", ".join(repr(n) for n in phase_names)
-            from_example = f'lesion_from = "{phase_names[-1]}"'
-            if not isinstance(lesion_from, str) or lesion_from not in phase_names:
-                hint = (did_you_mean(lesion_from, phase_names) if isinstance(lesion_from, str)
-                        else "")
-                raise ck.error(path + ("lesion_from",),
-                               f"expected the name of a phase ({listing}), got "
-                               f"{_fmt(lesion_from)}{hint} (e.g. {from_example})")
-            if lesion == Lesion():
-                raise ck.error(path + ("lesion_from",),
-                               "a lesion_from needs a lesion to begin (e.g. lesion = "
-                               f"{{ hippocampus = 1.0 }}, {from_example})")
-        rewards = _group_rewards(ck, table.get("rewards"), path + ("rewards",), phases)
-        groups.append(Group(name, group_algorithm, params, lesion, lesion_from, rewards))
-    return tuple(groups)
+        seed_key = None
+        if "seed_key" in table:
+            seed_key = ck.string(table["seed_key"], path + ("seed_key",),
+                                 'seed_key = "dose-hippocampus=0.5"')
+        groups.append(_group(ck, table, path, algorithm, agent, phases, name=name,
+                             seed_key=seed_key))
+        own = table.get("agent", {})
+        sources.append({k: (path + ("agent", k), v) for k, v in own.items()})
+    return groups, sources
+
+
+def _group(ck: _Checker, table: Mapping, path: Key, algorithm: str, agent: Mapping,
+           phases: Sequence[Phase], *, name: str, seed_key: str | None = None,
+           grid: str | None = None, point: Mapping[str, Any] | None = None) -> Group:
+    """One group from its table (a ``[[groups]]`` entry, or a grid point's, at ``path``)."""
+    override = table.get("agent", {})
+    ck.table(override, path + ("agent",), _AGENT_KEYS, 'agent = { algorithm = "sarsa" }')
+    override = dict(override)
+    group_algorithm = _algorithm(ck, override.pop("algorithm", algorithm),
+                                 path + ("agent", "algorithm"))
+    _params(ck, override, path + ("agent",))
+    # the keys written ([agent] and this group's) < the preset's own defaults < AgentParams'
+    params = PRESETS[group_algorithm].params({**agent, **override}, source=ck.source)
+    _misplaced_in(ck, table.get("lesion"), path + ("lesion",), _LESION_KEYS)
+    lesion = Lesion.from_mapping(table.get("lesion"),
+                                 source=f"{ck.where(path + ('lesion',))}: "
+                                        f"{_dotted(path + ('lesion',))}")
+    lesion_from = table.get("lesion_from")
+    if lesion_from is not None:
+        # not the group names seen so far nor the groups' example
+        phase_names = [p.name for p in phases]
+        listing = ", ".join(repr(n) for n in phase_names)
+        from_example = f'lesion_from = "{phase_names[-1]}"'
+        if not isinstance(lesion_from, str) or lesion_from not in phase_names:
+            hint = (did_you_mean(lesion_from, phase_names) if isinstance(lesion_from, str)
+                    else "")
+            raise ck.error(path + ("lesion_from",),
+                           f"expected the name of a phase ({listing}), got "
+                           f"{_fmt(lesion_from)}{hint} (e.g. {from_example})")
+        if lesion == Lesion():
+            raise ck.error(path + ("lesion_from",),
+                           "a lesion_from needs a lesion to begin (e.g. lesion = "
+                           f"{{ hippocampus = 1.0 }}, {from_example})")
+    rewards = _group_rewards(ck, table.get("rewards"), path + ("rewards",), phases)
+    return Group(name, group_algorithm, params, lesion, lesion_from, rewards, seed_key, grid,
+                 dict(point or {}))
+
+
+def _axis_example(key: str) -> str:
+    """A value of the axis ``key`` as TOML writes it (``0.5``, ``"sarsa"``, ``true``)."""
+    if key == "lesion.hippocampus":
+        return "0.5"
+    if key.startswith("lesion."):
+        return "true"
+    if key == "lesion_from":
+        return '"test"'
+    if key == "algorithm":
+        return '"sarsa"'
+    table = "[agent]" if key in _AGENT_KEYS else "[maze]"
+    return KEY_HOMES[table][key].split(" = ", 1)[1]
+
+
+def _label(value: Any) -> str:
+    """An axis value in a group name: ``0.25``, ``3``, ``true``, ``sarsa``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value if isinstance(value, str) else repr(value)
+
+
+def _axis_value(key: str, value: Any, phase_names: Sequence[str]) -> Any:
+    """One value of an axis, checked by the key's own check and converted (ConfigError)."""
+    if key == "algorithm":
+        if not isinstance(value, str) or value not in PRESETS:
+            hint = did_you_mean(value, PRESETS) if isinstance(value, str) else ""
+            raise ConfigError(f"expected one of {', '.join(PRESETS)}, got {_fmt(value)}{hint}")
+        return value
+    if key == "lesion_from":
+        if not isinstance(value, str) or value not in phase_names:
+            hint = did_you_mean(value, phase_names) if isinstance(value, str) else ""
+            raise ConfigError(f"expected the name of a phase "
+                              f"({', '.join(repr(n) for n in phase_names)}), got "
+                              f"{_fmt(value)}{hint}")
+        return value
+    if key.startswith("lesion."):
+        area = key.removeprefix("lesion.")
+        return getattr(Lesion.from_mapping({area: value}), area)
+    cls = AgentParams if key in _AGENT_FIELDS else RewardParams
+    return getattr(from_mapping(cls, {key: value}), key)
+
+
+def _axis_error(ck: _Checker, grid: int, key: str, what: str) -> ConfigError:
+    """``file:line: grids[j].axes.<key>: what``, the line being that of the axis."""
+    lines = ck.locate.lines
+    first = ck.locate.sections.get(("grids", grid), (None, None))[0]
+    line = None
+    if first is not None:
+        last = key.rsplit(".", 1)[-1]
+        pattern = re.compile(rf'(?<![\w-]){re.escape(last)}(?![\w-])["\']?\s*=')
+        for i in range(first + 1, len(lines)):
+            text = lines[i].split("#", 1)[0]
+            header = _Locator._HEADER.match(lines[i])
+            if header and (header.group(1) == "[[" or not header.group(2).startswith("grids")):
+                break
+            if not header and pattern.search(text):
+                line = i + 1
+                break
+    where = f"{ck.source}:{line}" if line else ck.where(("grids", grid, "axes"))
+    return ConfigError(f"{where}: {_dotted(('grids', grid, 'axes', key))}: {what}")
+
+
+def _unknown_axis(key: str, path: Key) -> str:
+    """Why ``key`` is no axis, and what is."""
+    axes = ("any [agent] key (algorithm: the preset), a reward key of [maze] "
+            f"({', '.join(_REWARD_KEYS)}), lesion.hippocampus, lesion.ventral_striatum, "
+            "lesion.dorsal_striatum or lesion_from")
+    table, _, rest = key.partition(".")
+    if table in ("agent", "maze") and rest in _AXIS_KEYS:
+        return (f"unknown axis; an axis names an [agent] or [maze] key without its table "
+                f"(e.g. axes.{rest} = [{_axis_example(rest)}, ...])")
+    if key in _LESION_KEYS:
+        return (f"unknown axis; a lesioned area is the axis lesion.{key} "
+                f"(e.g. axes.lesion.{key} = [{_axis_example('lesion.' + key)}, ...])")
+    hint = misplaced_hint(key, path)
+    if hint is not None:
+        return f"not a key a grid can vary ({hint}); a grid axis is {axes}"
+    return f"unknown axis{did_you_mean(key, _AXIS_KEYS)}; a grid axis is {axes}"
+
+
+def _axes(ck: _Checker, raw: Any, grid: int, phase_names: Sequence[str]
+          ) -> dict[str, list[tuple[Any, Any]]]:
+    """A grid's ``axes``: per axis key, its values as written and converted."""
+    path: Key = ("grids", grid, "axes")
+    example = "axes.lesion.hippocampus = [0.0, 0.5, 1.0]"
+    if not isinstance(raw, Mapping) or not raw:
+        raise ck.expect(path, "a table of at least one axis, each a key and its list of values",
+                        raw, example)
+    flat: dict[str, Any] = {}
+    for key, values in raw.items():
+        if key in ("lesion", "agent", "maze") and isinstance(values, Mapping):
+            flat |= {f"{key}.{k}": v for k, v in values.items()}
+        else:
+            flat[key] = values
+    out = {}
+    for key, values in flat.items():
+        if key not in _AXIS_KEYS:
+            raise _axis_error(ck, grid, key, _unknown_axis(key, path))
+        value_example = f'"{phase_names[-1]}"' if key == "lesion_from" else _axis_example(key)
+        axis_example = f"axes.{key} = [{value_example}, ...]"
+        if not isinstance(values, list) or not values:
+            raise _axis_error(ck, grid, key, f"expected a non-empty list of values (each value "
+                                             f"one point of the grid), got {_fmt(values)} "
+                                             f"(e.g. {axis_example})")
+        seen: list[tuple[Any, Any]] = []
+        for n, value in enumerate(values):
+            try:
+                converted = _axis_value(key, value, phase_names)
+            except ConfigError as err:
+                msg = str(err)
+                reason = msg[msg.index("expected"):] if "expected" in msg else msg
+                reason = re.sub(r" \(e\.g\. [^()]*(\([^()]*\)[^()]*)*\)$", "", reason)
+                raise _axis_error(ck, grid, key, f"value {n + 1} of the axis, {_fmt(value)}: "
+                                                 f"{reason} (e.g. {axis_example})") from None
+            same = [m for m, (_, c) in enumerate(seen)
+                    if type(c) is type(converted) and c == converted]
+            if same:
+                raise _axis_error(ck, grid, key, f"value {n + 1} of the axis, {_fmt(value)}, is "
+                                                 f"value {same[0] + 1} again; each value of an "
+                                                 f"axis is one point (e.g. {axis_example})")
+            seen.append((value, converted))
+        out[key] = seen
+    return out
+
+
+def _grids(ck: _Checker, raw: Any, raw_phases: Sequence[Mapping], algorithm: str,
+           agent: Mapping, phases: Sequence[Phase], taken: Mapping[str, Key]
+           ) -> tuple[list[Group], list[dict[str, tuple[Key, Any]]]]:
+    """The ``[[grids]]`` array, expanded: one group per point of each grid's axes' product.
+
+    A point is the group the grid's own keys (``agent``, ``lesion``, ``lesion_from``,
+    ``rewards``, as a ``[[groups]]`` table's) give with each axis's value set: an ``[agent]``
+    key in its ``agent``, ``lesion.<area>`` in its ``lesion``, ``lesion_from``, and a reward key
+    as ``[maze]``'s value would be: in every phase that does not write the key itself, through
+    the point's ``rewards`` (the grid's own ``rewards`` still win). A point without a lesion
+    drops ``lesion_from``. It is named ``<grid>-<axis>=<value>`` per axis (axes in the order
+    written, the coordinate name of each: ``dose-hippocampus=0.25``) and its seed key is its
+    name. ``taken``: the hand-written groups' names, with their paths.
+    """
+    example = '[[grids]] name = "dose", axes.lesion.hippocampus = [0.0, 0.5, 1.0]'
+    if not isinstance(raw, list) or not raw:
+        raise ck.expect(("grids",), "at least one [[grids]] table", raw, example)
+    phase_names = [p.name for p in phases]
+    names: dict[str, Key] = dict(taken)
+    grids: dict[str, Key] = {}
+    groups, sources = [], []
+    for j, table in enumerate(raw):
+        path: Key = ("grids", j)
+        ck.table(table, path, _GRID_KEYS, example,
+                 required={"name": 'name = "dose"',
+                           "axes": "axes.lesion.hippocampus = [0.0, 0.5, 1.0]"})
+        name = ck.string(table["name"], path + ("name",), 'name = "dose"')
+        if name in grids:
+            raise ck.error(path + ("name",), f"grid name {name!r} used twice; each grid needs "
+                                             f'its own name (e.g. name = "{name}-2")')
+        if name in taken:
+            raise ck.error(path + ("name",), f"grid name {name!r} is also the name of "
+                                             f"{_dotted(taken[name])}; a grid needs a name of "
+                                             f'its own (e.g. name = "{name}-grid")')
+        grids[name] = path
+        axes = _axes(ck, table["axes"], j, phase_names)
+        base = {k: v for k, v in table.items() if k not in ("name", "axes")}
+        for combo in itertools.product(*[[(k, w) for w in values]
+                                         for k, values in axes.items()]):
+            point = {k: converted for k, (_, converted) in combo}
+            written = {k: value for k, (value, _) in combo}
+            label = name + "".join(f"-{axis_coordinate(k)}={_label(v)}"
+                                   for k, v in point.items())
+            if label in names:
+                raise ck.error(path + ("name",), f"point {label!r} of this grid has the name of "
+                                                 f"{_dotted(names[label])}; group names must be "
+                                                 "unique once the grids expand (rename one, e.g. "
+                                                 f'name = "{name}-2")')
+            names[label] = path
+            groups.append(_group(ck, _point_table(base, written, raw_phases), path, algorithm,
+                                 agent, phases, name=label, seed_key=label, grid=name,
+                                 point=point))
+            own = base.get("agent", {})
+            src = {k: (path + ("agent", k), v)
+                   for k, v in (own.items() if isinstance(own, Mapping) else ())}
+            src |= {k: (path + ("axes", k), v) for k, v in written.items() if k in _AGENT_KEYS}
+            sources.append(src)
+    return groups, sources
+
+
+def _point_table(base: Mapping, written: Mapping[str, Any], raw_phases: Sequence[Mapping]
+                 ) -> dict[str, Any]:
+    """The ``[[groups]]`` table of one grid point: the grid's own keys with the axes' values."""
+    table = dict(base)
+    agent = {k: v for k, v in written.items() if k in _AGENT_KEYS}
+    if agent and isinstance(base.get("agent", {}), Mapping):
+        table["agent"] = {**base.get("agent", {}), **agent}
+    lesion = {k.removeprefix("lesion."): v for k, v in written.items()
+              if k.startswith("lesion.")}
+    if lesion and isinstance(base.get("lesion", {}), Mapping):
+        table["lesion"] = {**base.get("lesion", {}), **lesion}
+    if "lesion_from" in written:
+        table["lesion_from"] = written["lesion_from"]
+    if "lesion_from" in table and isinstance(table.get("lesion", {}), Mapping):
+        try:
+            if Lesion.from_mapping(table.get("lesion", {})) == Lesion():
+                del table["lesion_from"]             # a point without a lesion (f = 0)
+        except ConfigError:
+            pass                                     # the group's check names it
+    rewards = {k: v for k, v in written.items() if k in _REWARD_KEYS}
+    given = base.get("rewards", {})
+    if rewards and isinstance(given, Mapping) and all(isinstance(t, Mapping)
+                                                      for t in given.values()):
+        out = {phase: dict(t) for phase, t in given.items()}
+        for phase in raw_phases:
+            own = {k: v for k, v in rewards.items() if k not in phase}
+            if own and isinstance(phase.get("name"), str):
+                out[phase["name"]] = {**own, **out.get(phase["name"], {})}
+        if out:
+            table["rewards"] = out
+    return table
 
 
 def _group_rewards(ck: _Checker, raw: Any, path: Key, phases: Sequence[Phase]

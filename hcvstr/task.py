@@ -1,10 +1,13 @@
 """One subject's run through a protocol's phases: trial schedules, reversals, cues, records.
 
 Each subject has one generator, derived from the protocol's root seed and its (group, subject)
-position with :class:`numpy.random.SeedSequence` (:func:`subject_rng`). The rat draws everything
-from it — its lesion's silenced cells first, then, phase by phase, the trial draws of the task
-(cues, then start places, for the whole phase) followed by the phase's episodes. So a subject's
-run depends on the protocol and the seed only, never on which process or machine runs it.
+position with :class:`numpy.random.SeedSequence` (:func:`subject_rng`); for a grid point (a group
+with a ``seed_key``) the group's position is replaced by the hash of its seed key
+(:meth:`hcvstr.protocol.Group.spawn_head`), so that a growing grid keeps its points' runs. The
+rat draws everything from it — its lesion's silenced cells first, then, phase by phase, the trial
+draws of the task (cues, then start places, for the whole phase) followed by the phase's
+episodes. So a subject's run depends on the protocol and the seed only, never on which process
+or machine runs it.
 
 A phase runs as few compiled blocks as it can (:meth:`hcvstr.Rat.run`): the whole phase, or in
 serial reversals with ``after_consecutive_correct = n`` the episodes up to the next possible
@@ -73,7 +76,11 @@ class SubjectRun:
 
 
 def subject_rng(root_seed: int, group: int, subject_in_group: int) -> np.random.Generator:
-    """The subject's generator: ``SeedSequence(root_seed, spawn_key=(group, subject))``."""
+    """The subject's generator: ``SeedSequence(root_seed, spawn_key=(group, subject))``.
+
+    ``group`` is the group's spawn-key head (:meth:`~hcvstr.protocol.Group.spawn_head`): its
+    position, or the hash of its ``seed_key``.
+    """
     return np.random.default_rng(np.random.SeedSequence(root_seed,
                                                         spawn_key=(group, subject_in_group)))
 
@@ -108,7 +115,7 @@ def run_subject(protocol: Protocol, group: int, subject_in_group: int, *,
     SubjectRun
     """
     spec = protocol.groups[group]
-    rng = subject_rng(protocol.seed, group, subject_in_group)
+    rng = subject_rng(protocol.seed, spec.spawn_head(group), subject_in_group)
     world = protocol.world()
     lesion_phase = spec.lesion_phase(protocol.phases)
     rat = Rat(world, spec.algorithm, spec.params, spec.lesion, rng=rng,

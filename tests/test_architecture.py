@@ -30,7 +30,7 @@ FLOORS = (
     ("dataset",),
     ("cohort",),
     ("analysis",),
-    ("studies",),
+    ("studies", "probe"),
     ("cli",),
     ("__main__",),
 )

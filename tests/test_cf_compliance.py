@@ -41,8 +41,32 @@ def detour_file(tmp_path_factory) -> Path:
     return path
 
 
+#: The detour protocol with a grid beside its groups: numeric and string axis coordinates,
+#: NaN and "" on the hand-written groups' rows.
+GRID = """
+[[grids]]
+name = "dose"
+lesion_from = "block-A"
+axes.lesion.hippocampus = [0.5, 1.0]
+axes.lesion_from = ["block-A", "block-B"]
+"""
+
+
+@pytest.fixture(scope="module")
+def grid_file(tmp_path_factory) -> Path:
+    from hcvstr.protocol import parse_protocol
+
+    shipped = load_protocol("tolman1930_detour")
+    protocol = parse_protocol(shipped.text + GRID, source="detour_grid.toml").shortened(**SHORT)
+    path = tmp_path_factory.mktemp("cf") / "detour_grid.nc"
+    write_atomic(run_protocol(protocol), path)
+    return path
+
+
 @pytest.mark.slow
-def test_a_shipped_dataset_passes_the_cf_checker(detour_file):
+@pytest.mark.parametrize("which", ["detour_file", "grid_file"])
+def test_a_shipped_dataset_passes_the_cf_checker(which, request):
+    detour_file = request.getfixturevalue(which)
     checker = _checker()
     assert CONVENTIONS.startswith("CF-")
     test = "cf:" + CONVENTIONS.removeprefix("CF-")          # the version the file declares

@@ -15,6 +15,7 @@ from hcvstr.params import REMOVED, UnreadParameterWarning
 from hcvstr.protocol import (
     _AGENT_KEYS,
     _COHORT_KEYS,
+    _GRID_KEYS,
     _GROUP_KEYS,
     _LESION_KEYS,
     _MAZE_KEYS,
@@ -75,7 +76,8 @@ def test_a_key_in_the_wrong_table_says_where_it_belongs(old, new, expected):
 
 def test_every_known_key_of_every_table_has_a_home():
     tables = {"[protocol]": _PROTOCOL_KEYS, "[maze]": _MAZE_KEYS, "[agent]": _AGENT_KEYS,
-              "[[phases]]": _PHASE_KEYS, "[[groups]]": _GROUP_KEYS, "[cohort]": _COHORT_KEYS,
+              "[[phases]]": _PHASE_KEYS, "[[groups]]": _GROUP_KEYS, "[[grids]]": _GRID_KEYS,
+              "[cohort]": _COHORT_KEYS,
               "[record]": _RECORD_KEYS, "[[maze.movers]]": _MOVER_KEYS,
               "a phase's switch": _SWITCH_KEYS, "a group's lesion": _LESION_KEYS}
     assert {label: set(keys) for label, keys in tables.items()} == \
@@ -220,7 +222,8 @@ def test_validate_shows_each_groups_parameters_away_from_the_defaults(capsys):
     assert main(["validate", "tolman1930_detour"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[1].startswith("  memory: one rat about ")      # the memory estimate
-    assert lines[2:] == [
+    assert lines[2] == "  design: 2 groups × 10 rats × 34 episodes = 680 rat-episodes"
+    assert lines[3:] == [
         "  parameters that differ from the defaults (hcvstr params PRESET lists them all):",
         '    sham (vte-dyna-q): plan_cadence = "per-step", model_memory = 4',
         '    lesion (vte-dyna-q): plan_cadence = "per-step", model_memory = 4']

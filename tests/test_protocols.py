@@ -43,7 +43,7 @@ BAD = [  # (id, old text, new text, expected message with {f} for the file)
      "{f}:30: cohort: missing key 'seed' (e.g. seed = 2024)"),
     ("unknown-table", "[protocol]", "[protocl]",
      "{f}:1: protocl: unknown key (did you mean 'protocol'?); expected one of protocol, maze, "
-     "agent, phases, groups, cohort, record"),
+     "agent, phases, groups, grids, cohort, record"),
     ("unknown-algorithm", 'algorithm = "vte-dyna-q"', 'algorithm = "vte-dynaq"',
      f"{{f}}:15: agent.algorithm: expected one of {ALGORITHMS}, got 'vte-dynaq' (did you mean "
      "'vte-dyna-q'?) (e.g. algorithm = \"vte-dyna-q\")"),
