@@ -77,7 +77,7 @@ _EXPECTED = ("greater", "less", "equivalent")
 _KEYS = ("id", "citation", "claim", "protocol", "protocol_file", "by", "groups", "levels",
          "where", "measure", "summary", "test", "expected", "margin", "margin_units", "alpha",
          "family", "needs", "success", "chance", "ablates", "variant_of", "component",
-         "isolates")
+         "isolates", "covariate")
 #: What a scorecard row is: a counted claim, an ablation of one, or the claim on a variant.
 ROLES = ("claim", "ablation", "variant")
 _EXAMPLE = {"component": "ventral-striatal gate", "isolates": "forward sweep"}
@@ -122,6 +122,7 @@ class Finding:
     variant_of: str = ""
     component: str = ""
     isolates: str = ""
+    covariate: str = ""
 
     @property
     def role(self) -> str:
@@ -135,7 +136,14 @@ class Finding:
 
     @property
     def kind(self) -> str:
-        """``"single"``, ``"between"``, ``"within"`` or ``"interaction"``."""
+        """The contrast's form.
+
+        ``"single"``, ``"between"``, ``"within"``, ``"interaction"``, ``"covariate"`` (the
+        measure's slope on a grid axis) or ``"covariate_interaction"`` (the slope of the levels'
+        difference on it).
+        """
+        if self.covariate:
+            return "covariate_interaction" if self.levels else "covariate"
         if self.test == "binomial":
             return "single"
         if self.levels:
@@ -224,12 +232,25 @@ def _finding(raw: Mapping[str, Any], source: str) -> Finding:
         family=raw.get("family", ""), needs=raw.get("needs", ""),
         success=str(raw.get("success", "")), chance=float(raw.get("chance", float("nan"))),
         ablates=raw.get("ablates", ""), variant_of=raw.get("variant_of", ""),
-        component=raw.get("component", ""), isolates=raw.get("isolates", ""))
+        component=raw.get("component", ""), isolates=raw.get("isolates", ""),
+        covariate=raw.get("covariate", ""))
     _check_design(f, source)
     return f
 
 
 def _check_design(f: Finding, source: str) -> None:
+    if f.covariate != "":
+        if not isinstance(f.covariate, str) or not f.covariate.isidentifier():
+            raise _fail(source, f.id, "covariate", "the name of a grid axis coordinate",
+                        f.covariate, 'covariate = "hippocampus"')
+        if f.test not in ("mixedlm", "gee_logit") or f.groups or f.expected == "equivalent":
+            raise _fail(source, f.id, "test", "mixedlm or gee_logit, no groups and a "
+                        "direction (greater or less) with a covariate", f.test,
+                        'covariate = "hippocampus", test = "gee_logit", expected = "less"')
+        if f.levels and f.test != "mixedlm":
+            raise _fail(source, f.id, "test", "mixedlm for a covariate × level interaction",
+                        f.test, 'test = "mixedlm"')
+        return
     if f.by not in ("group", "algorithm"):
         raise _fail(source, f.id, "by", "'group' or 'algorithm'", f.by, 'by = "algorithm"')
     if f.summary not in ("mean", "sd"):
@@ -472,8 +493,9 @@ def _per_rat_pair(f: Finding, a: pd.DataFrame, b: pd.DataFrame) -> tuple[pd.Seri
 
 def _trial_level(f: Finding, d: pd.DataFrame) -> pd.DataFrame:
     fit = stats.mixed_model if f.test == "mixedlm" else stats.logistic_gee
-    term = "g:c" if f.kind == "interaction" else "contrast"
-    rhs = "g * c" if f.kind == "interaction" else "contrast"
+    term, rhs = {"interaction": ("g:c", "g * c"), "covariate": ("x", "x"),
+                 "covariate_interaction": ("x:c", "x * c")}.get(f.kind,
+                                                                ("contrast", "contrast"))
     table = fit(d, f"{f.measure} ~ {rhs}")
     row = table[table["term"] == term].copy()
     return row
@@ -482,6 +504,17 @@ def _trial_level(f: Finding, d: pd.DataFrame) -> pd.DataFrame:
 def _parts(f: Finding, trials: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The two sides of the contrast: (first, second)."""
     d = _in_groups(trials, f)
+    if f.kind.startswith("covariate"):
+        if f.covariate not in d:
+            raise MissingData(f"the dataset has no grid axis '{f.covariate}' (a subject "
+                              "coordinate of a [[grids]] axis): the protocol needs "
+                              f"{f.needs or 'a grid with that axis'}")
+        d = d[d[f.covariate].notna()]
+        if d.empty:
+            raise MissingData(f"no trials with a value of {f.covariate} after the selection "
+                              f"{f.where}")
+        if f.kind == "covariate":
+            return d, d.iloc[:0]
     if f.kind == "single":
         if d.empty:
             raise MissingData(f"no trials after the selection {f.where}")
@@ -515,7 +548,11 @@ def outcomes(f: Finding, d: pd.DataFrame) -> pd.Series:
 
 
 def _contrast_text(f: Finding) -> str:
-    if f.kind == "single":
+    if f.kind == "covariate":
+        text = f"slope on {f.covariate} (per unit)"
+    elif f.kind == "covariate_interaction":
+        text = (f"slope of ({f.levels[0][0]} − {f.levels[1][0]}) on {f.covariate} (per unit)")
+    elif f.kind == "single":
         what = f"{f.measure} = {f.success}" if f.success else f.measure
         text = (f"share of rats{' in ' + f.groups[0] if f.groups else ''} with {what} − chance "
                 f"{f.chance:.3g}")
@@ -572,13 +609,15 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
                                    alpha=f.alpha)
         else:
             d = pd.concat([a.assign(c=1), b.assign(c=0)], ignore_index=True)
-            if f.kind == "between":
+            if f.kind.startswith("covariate"):
+                d["x"] = d[f.covariate].astype(float)
+            elif f.kind == "between":
                 d["contrast"] = (d[f.by] == f.groups[0]).astype(int)
             elif f.kind == "within":
                 d["contrast"] = d["c"]
             else:
                 d["g"] = (d[f.by] == f.groups[0]).astype(int)
-            if a.index.intersection(b.index).size and f.kind != "between":
+            if a.index.intersection(b.index).size and f.kind not in ("between", "covariate"):
                 row["note"] = "the two selections overlap; "
             table = _trial_level(f, d)
         r = table.iloc[0]
@@ -652,6 +691,24 @@ def _control(f: Finding) -> str:
 # Scorecards
 # ----------------------------------------------------------------------------------------------
 
+def grid_axes(ds: xr.Dataset) -> list[str]:
+    """The dataset's grid axis coordinates (on ``subject``, with a ``grid_axis`` attribute)."""
+    return [str(n) for n, c in ds.coords.items()
+            if "grid_axis" in c.attrs and c.dims == ("subject",)]
+
+
+def with_axes(trials: pd.DataFrame, ds: xr.Dataset) -> pd.DataFrame:
+    """The trial table with a column per grid axis of the dataset (by subject), if absent."""
+    missing = [a for a in grid_axes(ds) if a not in trials]
+    if not missing:
+        return trials
+    out = trials.copy()
+    for axis in missing:
+        values = pd.Series(ds[axis].values, index=ds["subject"].values)
+        out[axis] = out["subject"].map(values).to_numpy()
+    return out
+
+
 def _matches(f: Finding, ds: xr.Dataset) -> bool:
     return normalise_name(f.protocol) in protocol_key(ds)
 
@@ -679,7 +736,7 @@ def scorecard(ds: xr.Dataset, *, trials: pd.DataFrame | None = None,
     mine = [f for f in findings if _matches(f, ds)]
     if not mine:
         return pd.DataFrame(columns=list(SCORECARD_COLUMNS))
-    trials = trial_table(ds) if trials is None else trials
+    trials = with_axes(trial_table(ds) if trials is None else trials, ds)
     name = str(ds.attrs.get("protocol_name", ""))
     rows = [dict(evaluate(f, trials), dataset=name, family=f.family) for f in mine]
     card = _decide(pd.DataFrame(rows), {f.id: f for f in mine})

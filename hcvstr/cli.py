@@ -368,7 +368,8 @@ def _grid_lines(protocol) -> list[str]:
         axes = {k: list(dict.fromkeys(g.point[k] for g in points)) for k in points[0].point}
         shape = " × ".join(str(len(v)) for v in axes.values())
         values = "; ".join(f"{k} = [{', '.join(_toml(v) for v in vs)}]" for k, vs in axes.items())
-        lines.append(f"grid {grid}: {values} ({shape} = {_n(len(points), 'point')}): "
+        shape = f"{shape} = " if len(axes) > 1 else ""
+        lines.append(f"grid {grid}: {values} ({shape}{_n(len(points), 'point')}): "
                      f"{', '.join(g.name for g in points)}")
     return lines
 

@@ -20,7 +20,7 @@ from hcvstr import ConfigError
 
 SHIPPED = ("tmaze_sweep_vs_nosweep", "tmaze_reversal", "bett2012_spatial_reversal",
            "bett2012_visual_discrimination", "huang2024_static", "huang2024_dynamic",
-           "tolman1930_latent_learning", "tolman1930_detour")
+           "tolman1930_latent_learning", "tolman1930_detour", "hippocampal_dose_response")
 
 
 def _verdicts(ds):

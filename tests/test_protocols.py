@@ -251,7 +251,7 @@ def test_every_shipped_protocol_is_listed():
     assert set(shipped_protocols()) == {
         "tmaze_sweep_vs_nosweep", "tmaze_reversal", "bett2012_spatial_reversal",
         "bett2012_visual_discrimination", "huang2024_static", "huang2024_dynamic",
-        "tolman1930_latent_learning", "tolman1930_detour"}
+        "tolman1930_latent_learning", "tolman1930_detour", "hippocampal_dose_response"}
 
 
 @pytest.mark.parametrize("name", ["huang2024_static", "huang2024_dynamic"])
