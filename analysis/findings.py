@@ -505,11 +505,12 @@ def _parts(f: Finding, trials: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame
     """The two sides of the contrast: (first, second)."""
     d = _in_groups(trials, f)
     if f.kind.startswith("covariate"):
-        if f.covariate not in d:
+        column = axis_column(d, f.covariate)
+        if column not in d:
             raise MissingData(f"the dataset has no grid axis '{f.covariate}' (a subject "
                               "coordinate of a [[grids]] axis): the protocol needs "
                               f"{f.needs or 'a grid with that axis'}")
-        d = d[d[f.covariate].notna()]
+        d = d[d[column].notna()]
         if d.empty:
             raise MissingData(f"no trials with a value of {f.covariate} after the selection "
                               f"{f.where}")
@@ -610,7 +611,7 @@ def evaluate(f: Finding, trials: pd.DataFrame) -> dict[str, Any]:
         else:
             d = pd.concat([a.assign(c=1), b.assign(c=0)], ignore_index=True)
             if f.kind.startswith("covariate"):
-                d["x"] = d[f.covariate].astype(float)
+                d["x"] = d[axis_column(d, f.covariate)].astype(float)
             elif f.kind == "between":
                 d["contrast"] = (d[f.by] == f.groups[0]).astype(int)
             elif f.kind == "within":
@@ -697,15 +698,30 @@ def grid_axes(ds: xr.Dataset) -> list[str]:
             if "grid_axis" in c.attrs and c.dims == ("subject",)]
 
 
+def axis_column(trials: pd.DataFrame, axis: str) -> str:
+    """The trial-table column of a grid axis.
+
+    ``grid.<axis>`` if :func:`with_axes` had to avoid a column of that name (``r_goal``, the
+    trial's own reward), else ``axis``.
+    """
+    return f"grid.{axis}" if f"grid.{axis}" in trials else axis
+
+
 def with_axes(trials: pd.DataFrame, ds: xr.Dataset) -> pd.DataFrame:
-    """The trial table with a column per grid axis of the dataset (by subject), if absent."""
-    missing = [a for a in grid_axes(ds) if a not in trials]
+    """The trial table with a column per grid axis of the dataset (by subject).
+
+    Named as the axis, or ``grid.<axis>`` where the trial table has a column of that name
+    already (:func:`axis_column`); unchanged when the columns are there.
+    """
+    done = set(trials.attrs.get("grid_axes", ()))
+    missing = [a for a in grid_axes(ds) if a not in done]
     if not missing:
         return trials
     out = trials.copy()
     for axis in missing:
         values = pd.Series(ds[axis].values, index=ds["subject"].values)
-        out[axis] = out["subject"].map(values).to_numpy()
+        out[f"grid.{axis}" if axis in out else axis] = out["subject"].map(values).to_numpy()
+    out.attrs["grid_axes"] = [*done, *missing]
     return out
 
 

@@ -362,6 +362,32 @@ def _step_findings(ds, t, r: _Report) -> str:
     return "scorecard.csv"
 
 
+def _step_grid_figures(ds, t, r: _Report) -> str:
+    from .grids import grid_figures, numeric_axes
+
+    if not numeric_axes(ds):
+        return "no numeric grid axis (not a [[grids]] dataset): nothing to draw"
+    made = [r.figure(fig, name, title, caption)
+            for name, title, caption, fig in grid_figures(ds, t)]
+    return ", ".join(made)
+
+
+def _step_grid_fits(ds, t, r: _Report) -> str:
+    from .findings import with_axes
+    from .grids import axis_fits, grid_measures, numeric_axes
+
+    axes = numeric_axes(ds)
+    if not axes:
+        return "no numeric grid axis (not a [[grids]] dataset): nothing to fit"
+    t = with_axes(t, ds)
+    table = axis_fits(t, grid_measures(t), axes)
+    return r.table(table, "grid_axis_fits", "Each measure with each grid axis as a covariate "
+                   "(mixed model or logistic GEE, rat the random intercept or cluster; slope "
+                   "per unit of the axis, Holm across the table)",
+                   "; ".join(f"{row.measure} on {row.axis}: {stats.format_estimate(row)}"
+                             for row in table.itertuples()))
+
+
 _STEPS: list[tuple[str, Callable]] = [
     ("table: trials", _step_trials),
     ("table: per-group summary", _step_summary),
@@ -380,6 +406,8 @@ _STEPS: list[tuple[str, Callable]] = [
     ("statistics: accuracy logistic GEE", _step_accuracy_model),
     ("statistics: VTE around switches", _step_switch_model),
     ("findings scorecard", _step_findings),
+    ("figure: measures against the grid axes", _step_grid_figures),
+    ("statistics: measures with the grid axes as covariates", _step_grid_fits),
 ]
 
 

@@ -47,9 +47,10 @@ def test_full_report_on_a_complete_dataset(tmp_path):
     assert "Not in this report" not in md and not (out / "errors.log").exists()
     assert "bett2012-sr-sham-vte-pre-gt-post" in md
     steps = [ln for ln in lines if re.match(r"\[\s*\d+/\d+ done\]", ln)]
-    assert len(steps) == 17 and lines[-1].startswith("wrote ")
-    # a running count in completion order: 1, 2, ..., 17 whatever order the steps finish in
-    assert [int(re.match(r"\[\s*(\d+)/", ln).group(1)) for ln in steps] == list(range(1, 18))
+    assert len(steps) == 19 and lines[-1].startswith("wrote ")
+    # a running count in completion order: 1, 2, ..., 19 whatever order the steps finish in
+    # (the two grid steps, on a dataset without grids, say "no numeric grid axis")
+    assert [int(re.match(r"\[\s*(\d+)/", ln).group(1)) for ln in steps] == list(range(1, 20))
     stats_table = pd.read_csv(out / "tables" / "vte_mixed_model.csv")
     for col in ("estimate", "ci_low", "ci_high", "statistic", "df", "p", "effect_size",
                 "formula"):
