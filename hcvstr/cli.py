@@ -344,9 +344,9 @@ def _validate(args: argparse.Namespace) -> int:
         serial = run.estimate(p)
         print(f"  run time: about {duration(serial)} serially, "
               f"{duration(run.estimate(p, jobs=2))} with --jobs 2 (an estimate: "
-              f"{_n(run.episodes, 'probe episode')} of one rat of {', '.join(run.groups)} took "
-              f"{run.seconds:.2f} s; early episodes are the longest, so a run is usually "
-              "faster)")
+              f"{_n(run.episodes, 'probe episode')} of one rat each of {', '.join(run.groups)} "
+              f"took {duration(run.seconds)}; early episodes are the longest, so a run is "
+              "usually faster)")
     print("\n".join(_parameter_lines(p)))
     return EXIT_OK
 

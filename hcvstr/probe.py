@@ -5,10 +5,13 @@
 :data:`REFUSE_ABOVE` seconds. The probe runs one rat of a few groups (the first, the last and
 one between: the ends of a dose-response axis) through the protocol shortened to
 :data:`PROBE_EPISODES` episodes (every phase at least one), after compiling the model if its
-cache is cold (the compilation is not timed). The estimate is the probe's mean time per
-episode × the design's episodes (groups × rats × episodes): an estimate only — the probe's
-episodes are early ones, which are the longest while the rats explore, and its ε schedule is
-the short run's, so a trained rat's episodes are usually faster than the probe's.
+cache is cold (the compilation is not timed); while a round takes less than
+:data:`PROBE_SECONDS` and is shorter than the protocol, the next runs four times as many
+episodes (so a probe takes a few seconds at most, and a fast one is not timer noise). The
+estimate is the last round's mean time per episode × the design's episodes (groups × rats ×
+episodes): an estimate only — a short probe's episodes are early ones, which are the longest
+while the rats explore, and its ε schedule is the short run's, so a trained rat's episodes are
+usually faster than the probe's.
 """
 
 from __future__ import annotations
@@ -20,10 +23,13 @@ from dataclasses import dataclass, replace
 # hcvstr
 from .protocol import Protocol
 
-__all__ = ["PROBE_EPISODES", "PROBE_GROUPS", "REFUSE_ABOVE", "Probe", "probe", "duration"]
+__all__ = ["PROBE_EPISODES", "PROBE_SECONDS", "PROBE_GROUPS", "REFUSE_ABOVE", "Probe", "probe",
+           "duration"]
 
 #: Episodes of each probe rat (the protocol shortened to about this many, every phase ≥ 1).
 PROBE_EPISODES = 6
+#: A probe round shorter than this (seconds) is followed by one of four times the episodes.
+PROBE_SECONDS = 0.5
 #: At most this many groups are probed (first, last, and evenly between).
 PROBE_GROUPS = 3
 #: ``hcvstr run`` refuses a grid design estimated above this many seconds without ``--yes``.
@@ -63,21 +69,24 @@ def _probed(n: int, k: int) -> list[int]:
 
 
 def probe(protocol: Protocol, *, episodes: int = PROBE_EPISODES,
-          groups: int = PROBE_GROUPS) -> Probe:
+          groups: int = PROBE_GROUPS, min_seconds: float = PROBE_SECONDS) -> Probe:
     """Run the probe (nothing is written; each rat's generator is its own, as in a run)."""
     from .cohort import warm_up
     from .task import run_subject
 
-    picked = _probed(len(protocol.groups), groups)
-    short = protocol.shortened(subjects=1, episodes_scale=episodes / protocol.n_episodes)
-    short = replace(short, record=(), groups=tuple(protocol.groups[i] for i in picked))
-    warm_up(short)                               # compiles (a cold cache): not timed
-    start = time.perf_counter()
-    for g in range(len(short.groups)):
-        run_subject(short, g, 0)
-    seconds = time.perf_counter() - start
-    return Probe(tuple(g.name for g in short.groups), short.n_episodes * len(short.groups),
-                 seconds)
+    picked = tuple(protocol.groups[i] for i in _probed(len(protocol.groups), groups))
+    warm_up(replace(protocol, groups=picked))    # compiles (a cold cache): not timed
+    while True:
+        scale = min(1.0, episodes / protocol.n_episodes)
+        short = replace(protocol.shortened(subjects=1, episodes_scale=scale), record=(),
+                        groups=picked)
+        start = time.perf_counter()
+        for g in range(len(short.groups)):
+            run_subject(short, g, 0)
+        seconds = time.perf_counter() - start
+        if seconds >= min_seconds or scale == 1.0:
+            return Probe(tuple(g.name for g in picked), short.n_episodes * len(picked), seconds)
+        episodes *= 4
 
 
 def duration(seconds: float) -> str:

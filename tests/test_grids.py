@@ -263,9 +263,10 @@ def test_validate_prints_the_design_and_an_estimate(tmp_path, capsys):
             "points): dose-hippocampus=0.0-max_depth=2, dose-hippocampus=0.0-max_depth=4, "
             "dose-hippocampus=0.5-max_depth=2, dose-hippocampus=0.5-max_depth=4") in lines
     run_time = next(ln for ln in lines if ln.startswith("  run time: about "))
-    assert "serially" in run_time and "with --jobs 2 (an estimate: 18 probe episodes of one " \
-        "rat of sham, dose-hippocampus=0.0-max_depth=2, dose-hippocampus=0.5-max_depth=4" \
-        in run_time
+    # the whole protocol (4 episodes) is shorter than a first probe round (6): one round
+    assert "serially" in run_time and "with --jobs 2 (an estimate: 12 probe episodes of one " \
+        "rat each of sham, dose-hippocampus=0.0-max_depth=2, dose-hippocampus=0.5-max_depth=4" \
+        " took " in run_time
 
 
 def test_validate_without_grids_prints_the_design_and_no_probe(tmp_path, capsys):
@@ -278,19 +279,28 @@ def test_validate_without_grids_prints_the_design_and_no_probe(tmp_path, capsys)
     assert "  run time: about " in r.stdout
 
 
-def test_run_refuses_a_grid_of_more_than_a_day_without_yes(tmp_path, capsys):
+def test_run_refuses_a_grid_of_more_than_a_day_without_yes(tmp_path, capsys, monkeypatch):
+    """6 × 10¹⁰ rat-episodes: at the probe's speed in this maze (about 25 µs an episode) weeks."""
+    import hcvstr.cohort
+
+    def never(*args, **kwargs):             # the run itself must not start (nor, if it did,
+        raise RuntimeError("the run started")   # take weeks here)
+    monkeypatch.setattr(hcvstr.cohort, "run_cohort", never)
     huge = GRID.replace("episodes = 4", "episodes = 100000").replace("subjects = 2",
-                                                                     "subjects = 1000")
+                                                                     "subjects = 100000")
     path, out = tmp_path / "huge.toml", tmp_path / "huge.nc"
     path.write_text(huge)
     r = run_main(main, ["run", path, "-o", out, "--quiet"], capsys)
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.splitlines()
     assert len(lines) == 1
-    assert lines[0].startswith(f"{path}: the design (6 groups × 1000 rats × 100000 episodes = "
-                               "600000000 rat-episodes) would take about ")
-    assert "more than a day; pass --yes to run it" in lines[0]
+    assert lines[0].startswith(f"{path}: the design (6 groups × 100000 rats × 100000 episodes = "
+                               "60000000000 rat-episodes) would take about ")
+    assert "days on 1 process at a short probe's speed, more than a day; pass --yes to run it" \
+        in lines[0]
     assert list(tmp_path.iterdir()) == [path]
+    with pytest.raises(RuntimeError, match="the run started"):      # --yes: no refusal
+        main(["run", str(path), "-o", str(out), "--quiet", "--yes"])
 
 
 # -- bad grids ----------------------------------------------------------------------------------
