@@ -43,7 +43,7 @@ BAD = [  # (id, old text, new text, expected message with {f} for the file)
      "{f}:30: cohort: missing key 'seed' (e.g. seed = 2024)"),
     ("unknown-table", "[protocol]", "[protocl]",
      "{f}:1: protocl: unknown key (did you mean 'protocol'?); expected one of protocol, maze, "
-     "agent, phases, groups, cohort, record"),
+     "agent, phases, groups, grids, cohort, record"),
     ("unknown-algorithm", 'algorithm = "vte-dyna-q"', 'algorithm = "vte-dynaq"',
      f"{{f}}:15: agent.algorithm: expected one of {ALGORITHMS}, got 'vte-dynaq' (did you mean "
      "'vte-dyna-q'?) (e.g. algorithm = \"vte-dyna-q\")"),
@@ -251,7 +251,7 @@ def test_every_shipped_protocol_is_listed():
     assert set(shipped_protocols()) == {
         "tmaze_sweep_vs_nosweep", "tmaze_reversal", "bett2012_spatial_reversal",
         "bett2012_visual_discrimination", "huang2024_static", "huang2024_dynamic",
-        "tolman1930_latent_learning", "tolman1930_detour"}
+        "tolman1930_latent_learning", "tolman1930_detour", "hippocampal_dose_response"}
 
 
 @pytest.mark.parametrize("name", ["huang2024_static", "huang2024_dynamic"])
