@@ -940,14 +940,20 @@ class Hippocampus:
         Prioritised replay's queue (``replay_order = "prioritised"``): a binary max-heap of at
         most one entry per (s, a), its first ``pq_n[0]`` entries the pairs ``s * 8 + a``, their
         keys and priorities; ``pq_pos`` each pair's place in the heap (-1: not queued). Empty
-        and unused under uniform replay (:func:`replay_prioritised`).
+        and unused under uniform replay (:func:`replay_prioritised`): one element each unless
+        ``replay_queue``.
     near, bfs : ndarray, shape (n_states,)
         Scratch of the nearness γ^d to the rat (``replay_nearness = "discounted"``,
-        :func:`nearness`).
+        :func:`nearness`); one element each unless ``replay_queue``.
+
+    The keyword ``replay_queue`` (default False) allocates the queue and the nearness scratch
+    at full size, for a rat whose ``replay_order`` is ``"prioritised"``: 272 bytes a state that
+    every other rat would carry unused (a fifth of the model's memory).
     """
 
     def __init__(self, world: GridWorld, *, place_field_sigma: float = 1.0,
-                 silenced: np.ndarray | None = None, model_memory: int = 0):
+                 silenced: np.ndarray | None = None, model_memory: int = 0,
+                 replay_queue: bool = False):
         ensure_fresh()        # before any compiled model function runs: no stale cached code
         self.world = world
         self.place_field_sigma = float(place_field_sigma)
@@ -967,13 +973,14 @@ class Hippocampus:
         self.vol = np.zeros(3, dtype=np.float64)
         self.pred_next = np.full((ns, 8), -1, dtype=np.int64)
         self.pred_reward = np.zeros((ns, 8), dtype=np.float64)
-        self.pq_pair = np.zeros(ns * 8, dtype=np.int64)
-        self.pq_key = np.zeros(ns * 8, dtype=np.float64)
-        self.pq_raw = np.zeros(ns * 8, dtype=np.float64)
-        self.pq_pos = np.full(ns * 8, -1, dtype=np.int64)
+        nq, nn = (ns * 8, ns) if replay_queue else (1, 1)   # only prioritised replay reads them
+        self.pq_pair = np.zeros(nq, dtype=np.int64)
+        self.pq_key = np.zeros(nq, dtype=np.float64)
+        self.pq_raw = np.zeros(nq, dtype=np.float64)
+        self.pq_pos = np.full(nq, -1, dtype=np.int64)
         self.pq_n = np.zeros(1, dtype=np.int64)
-        self.near = np.zeros(ns, dtype=np.float64)
-        self.bfs = np.zeros(ns, dtype=np.int64)
+        self.near = np.zeros(nn, dtype=np.float64)
+        self.bfs = np.zeros(nn, dtype=np.int64)
         if silenced is not None:
             self.alive_cell[np.asarray(silenced, dtype=bool)] = False
 

@@ -41,6 +41,10 @@ LIMIT_ENV = "HCVSTR_MEMORY_LIMIT"
 #: float64), done (8 × 9 bool), r_hat (8 float64), exp_pair (8 int64), last_seen (8 float64),
 #: pred_next (8 int64), pred_reward (8 float64).
 MODEL_BYTES_PER_STATE = 8 * 9 * 4 + 8 * 4 + 8 * 8 + 8 + 8 * 9 * 8 + 8 * 9 + 8 * 8 * 5
+#: Bytes per state of prioritised replay's queue and scratch, allocated only for a rat with
+#: ``replay_order = "prioritised"``: pq_pair, pq_key, pq_raw, pq_pos (8 × 8 bytes each), near
+#: (float64) and bfs (int64).
+QUEUE_BYTES_PER_STATE = 4 * 8 * 8 + 8 + 8
 #: Bytes per state of the world's per-state tables: succ (9 int64) and the action mask (8 bool).
 WORLD_BYTES_PER_STATE = 9 * 8 + 8
 #: Bytes per cell of the world's per-cell arrays: cell_x, cell_y, place_id (int64), the corner
@@ -75,7 +79,7 @@ class RatMemory:
 
 def rat_memory(height: int, width: int, n_cells: int, n_contexts: int = 1, *,
                max_steps: int = 500, max_depth: int = 1, n_goal_tables: int = 1,
-               n_phase_mazes: int = 0) -> RatMemory:
+               n_phase_mazes: int = 0, replay_queue: bool = False) -> RatMemory:
     """The arrays one rat and its world allocate, from the maze's size (nothing is allocated).
 
     Parameters
@@ -94,6 +98,9 @@ def rat_memory(height: int, width: int, n_cells: int, n_contexts: int = 1, *,
         Distinct goal tables the rat's episodes use (a goal under one set of rewards).
     n_phase_mazes : int, default=0
         Phases with walls of their own (each a ``cell_of`` and a corner rule).
+    replay_queue : bool, default=False
+        Prioritised replay's queue and nearness scratch (``replay_order = "prioritised"``):
+        :data:`QUEUE_BYTES_PER_STATE` more.
 
     Returns
     -------
@@ -107,6 +114,9 @@ def rat_memory(height: int, width: int, n_cells: int, n_contexts: int = 1, *,
     """
     ns = n_cells * n_contexts
     hippocampus = MODEL_BYTES_PER_STATE * ns + n_cells + 8 + 3 * 8   # + alive_cell, n_exp, vol
+    # prioritised replay's heap (pair, key, priority, place: 8 slots a state) and nearness
+    # scratch (near, bfs), else one element each; pq_n
+    hippocampus += (QUEUE_BYTES_PER_STATE * ns if replay_queue else 4 * 8 + 2 * 8) + 8
     values = 8 * 8 * ns + 2 * 8 + 3 * 8 + n_cells       # Q, scale, outcome, the lesion mask
     steps, depth = max_steps, max(1, max_depth)
     cap = max(4 * steps, 1 << 16)
@@ -133,7 +143,9 @@ def protocol_rat_memory(protocol) -> RatMemory:
                    for i, ph in enumerate(protocol.phases) for goal in ph.goals}
     return rat_memory(lay.height, lay.width, n_cells, 1 + len(protocol.cues), max_steps=steps,
                       max_depth=depth, n_goal_tables=len(goal_tables),
-                      n_phase_mazes=sum(ph.layout is not None for ph in protocol.phases))
+                      n_phase_mazes=sum(ph.layout is not None for ph in protocol.phases),
+                      replay_queue=any(g.params.replay_order == "prioritised"
+                                       for g in protocol.groups))
 
 
 def _parse_size(text: str) -> int:

@@ -884,7 +884,8 @@ class Rat:
         self._silenced = silenced
         self.lesion_active = bool(lesion_active)
         self.hippocampus = Hippocampus(world, silenced=silenced if self.lesion_active else None,
-                                       model_memory=params.model_memory)
+                                       model_memory=params.model_memory,
+                                       replay_queue=params.replay_order == "prioritised")
         self.Q = initial_values(world.choosable)
         self.scale = np.zeros(2)          # the ventral striatum's running scales ū, ρ̄
         self.outcome = np.zeros(3)        # ... and its outcome memory: m̄_T, trial ends, paid

@@ -175,12 +175,15 @@ def test_a_control_is_scored_by_the_same_rule_beside_its_claim_and_not_counted()
     md = report._findings_md(card.reset_index(drop=True))
     assert md[2].startswith("2 of 2 tested findings reproduced (0 not tested).")
     assert "Beside them, 4 controls" in md[2]
-    rows = [line.split(" | ")[0].lstrip("| ") for line in md[6:-1]]
+    rows = [line.split(" | ")[0].lstrip("| ") for line in md[6:] if line.startswith("| ")]
     assert rows == [FIG10, "↳ huang2024-fig10-path-shorter-than-gated-no-sweep",
                     "↳ huang2024-fig10-path-shorter-with-sweeps-as-printed", FIG11,
                     "↳ huang2024-fig11-path-steadier-than-gated-no-sweep",
                     "↳ huang2024-fig11-path-steadier-with-sweeps-as-printed"]
-    assert "no: *carried by the ventral-striatal gate" in md[7]
+    # the control's reading is too long for its cell: a numbered note under the table
+    assert md[7].endswith("| no (note 1) |")
+    assert any(line.startswith("1. *carried by the ventral-striatal gate, not the forward sweep")
+               for line in md)
 
 
 def test_a_sweep_effect_beyond_the_gate_is_reported_as_such():

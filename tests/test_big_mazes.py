@@ -281,3 +281,27 @@ def test_available_memory_is_the_smallest_known_limit(tmp_path, monkeypatch):
     monkeypatch.setenv("HCVSTR_MEMORY_LIMIT", "lots")
     with pytest.raises(ConfigError, match="HCVSTR_MEMORY_LIMIT: expected a size"):
         available_memory(meminfo=meminfo, cgroup=group)
+
+
+@pytest.mark.parametrize("order", ["uniform", "prioritised"])
+def test_only_a_prioritised_rat_carries_the_replay_queue(order):
+    """The queue and the nearness scratch (272 bytes a state) only where replay_order reads
+    them; the estimate counts what is allocated."""
+    from dataclasses import replace
+
+    from hcvstr.memory import QUEUE_BYTES_PER_STATE, rat_memory
+    from hcvstr.params import AgentParams
+    from hcvstr.rat import Rat
+
+    world = load_protocol("tmaze_reversal").world()
+    rat = Rat(world, "vte-dyna-q", replace(AgentParams(), replay_order=order),
+              rng=np.random.default_rng(0))
+    hc = rat.hippocampus
+    queue = hc.pq_pair.size + hc.pq_key.size + hc.pq_raw.size + hc.pq_pos.size
+    assert queue == (4 * 8 * world.n_states if order == "prioritised" else 4)
+    est = rat_memory(world.height, world.width, world.n_cells, world.n_contexts,
+                     replay_queue=order == "prioritised")
+    assert est.hippocampus == sum(a.nbytes for a in hc.model)
+    assert (rat_memory(world.height, world.width, world.n_cells, replay_queue=True).hippocampus
+            - rat_memory(world.height, world.width, world.n_cells).hippocampus
+            == QUEUE_BYTES_PER_STATE * world.n_states - 48)
