@@ -84,7 +84,7 @@ class Tracking:
     """How to read positions: ``[tracking]`` (defaults of every session)."""
 
     format: str = ""                 # "" = from the file's extension
-    units: str = "cm"
+    units: str = "cm"                # cm | m | px; for NWB only the zones' unit (cm | m)
     px_per_cm: float | None = None
     frame_rate: float | None = None
     keypoint: str = ""
@@ -378,6 +378,10 @@ def _session(check: _Checker, s: Any, i: int, folder: Path, tracking: Tracking) 
                           path + ("lesion",), 'lesion = "hippocampus"')
     subject, group, lesion = (v if v != "?" or fmt != "nwb" else "" for v in
                               (subject, group, lesion))
+    if fmt == "nwb" and tracking.units == "px":
+        raise check.error(("tracking", "units"), "an NWB SpatialSeries is in metres or cm, "
+                                                 "never pixels; expected units = \"m\" or "
+                                                 "\"cm\" (the unit of [zones] for NWB)")
     if fmt not in _FORMATS:
         raise check.expect(path + ("format",), f"one of {', '.join(_FORMATS)} (or a file "
                            "ending in .csv, .h5/.slp analysis file, .nwb)", fmt, 'format = "dlc"')
@@ -734,8 +738,13 @@ def _positions(sf: SessionFile, s: Session, nwb: dict[str, Any] | None = None
 
 
 def _scale_polygon(sf: SessionFile, poly: np.ndarray, s: Session) -> np.ndarray:
-    """A zone polygon in cm (zones are in the data's coordinates)."""
-    if s.format == "nwb" or sf.tracking.units == "cm":
+    """A zone polygon in cm (zones are in the data's coordinates).
+
+    NWB positions carry their own unit (converted to cm by :func:`read_nwb`), so for an NWB
+    session ``[tracking] units`` states only the zones' unit: cm (the default) or m, the unit
+    an NWB ``SpatialSeries`` is usually in (an export of a simulated run is).
+    """
+    if sf.tracking.units == "cm":
         return poly
     if sf.tracking.units == "m":
         return poly * 100.0
