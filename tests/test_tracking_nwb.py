@@ -67,3 +67,60 @@ def test_h5py_and_netcdf4_in_one_process_in_either_import_order(tmp_path):
     for order, proc in runs.items():
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0 and out.startswith("ok"), f"{order}: {err}"
+
+
+def _zones_in_metres(raw):
+    """The session file's zones (cm) in metres, with units = "m"."""
+    z = raw["zones"]
+    m = {k: [[v / 100.0 for v in pt] for pt in z[k]] for k in ("arena", "choice_point")}
+    m["arms"] = {k: [[v / 100.0 for v in pt] for pt in poly] for k, poly in z["arms"].items()}
+    return {**raw, "tracking": {**raw["tracking"], "units": "m"}, "zones": m}
+
+
+def test_nwb_zones_in_metres_with_units_m(tmp_path):
+    # an NWB file states its positions' unit itself (read into cm); for NWB, [tracking] units
+    # is the zones' unit: the same zones in metres with units = "m" give the same import
+    import tomllib
+    from hcvstr.analysis.tracking import load_session_file
+
+    from hcvstr import ConfigError
+
+    path, _ = make_lab_sessions(tmp_path, n_per_group=1, n_trials=6, seed=3, fmt="nwb")
+    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    a = import_sessions(raw, base=tmp_path)
+    b = import_sessions(_zones_in_metres(raw), base=tmp_path)
+    assert np.isfinite(a["idphi_tracked"].values).sum() == 12
+    for name in ("choice", "goal", "track_in_zone", "track_arm"):
+        assert a[name].values.tolist() == b[name].values.tolist(), name
+    for name in ("cp_enter", "cp_exit", "idphi_tracked"):
+        assert np.array_equal(a[name].values, b[name].values, equal_nan=True), name
+    px = {**raw, "tracking": {**raw["tracking"], "units": "px", "px_per_cm": 4.0}}
+    with pytest.raises(ConfigError, match=r"tracking\.units: an NWB SpatialSeries is in "
+                                          r"metres or cm, never pixels") as err:
+        load_session_file(px, base=tmp_path)
+    assert "\n" not in str(err.value)
+
+
+_IMPORT = """
+import sys
+__import__(sys.argv[1])
+from hcvstr.cli import main
+sys.exit(main(["import", sys.argv[2], "-o", sys.argv[3]]))
+"""
+
+
+def test_hcvstr_import_reads_nwb_and_writes_netcdf_after_either_library(tmp_path):
+    # the importer's own process: NWB read through pynwb/h5py, the dataset written by netCDF4,
+    # with netCDF4 imported first, or h5py (each in a process of its own, side by side)
+    import xarray as xr
+
+    path, _ = make_lab_sessions(tmp_path, n_per_group=1, n_trials=3, seed=1, fmt="nwb")
+    runs = {first: subprocess.Popen([sys.executable, "-c", _IMPORT, first, str(path),
+                                     str(tmp_path / f"{first}.nc")], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            for first in ("netCDF4", "h5py")}
+    for first, proc in runs.items():
+        _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, f"{first} first: {err}"
+        with xr.open_dataset(tmp_path / f"{first}.nc", engine="netcdf4") as ds:
+            assert ds.attrs["source"] == "tracking" and ds.sizes["subject"] == 2
