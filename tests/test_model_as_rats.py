@@ -1,30 +1,31 @@
 """The model as a lab's rats, end to end: ``hcvstr export --nwb`` → session file → ``hcvstr import``
 → ``compare`` against a model run of another seed.
 
-A model run of the Bett et al. spatial reversal (10 sham + 10 lesioned rats, the protocol's
-phase shortened to 150 trials, every trial's path recorded) is exported as NWB at 30 Hz
-(0.2 s a step, 10 cm cells, 6 samples a step), described by a session file whose zones are in
-the export's coordinates (metres: the choice-point polygon is the model's choice-point zone, the
+A model run of the shipped Bett et al. spatial reversal (10 sham + 10 lesioned rats, 300
+trials, only its ``[record]`` changed: every trial's path) is exported as NWB at 30 Hz (0.2 s a
+step, 10 cm cells, 6 samples a step), described by a session file whose zones are in the
+export's coordinates (metres: the choice-point polygon is the model's choice-point zone, the
 choice cell and its neighbours, and each arm zone the named place's cell, both from the
 protocol's layout and the export's cell size) and imported by the command line. Then:
 
 (a) the import's trial table is the run's (choice, goal, correct, phase, group and the
     pre/post-discovery labels), and its zIdPhi follows the model's (the exported path at 30 Hz
-    and 50 cm/s against the model side's 0.25 s a step: correlation > 0.99; measured 0.9994);
-(b) beside a run of another seed the sham contrasts "match" (TOST, margin 0.3): measured
-    discovery, sham −0.133 [90 % CI −0.187, −0.078], switch, sham −0.002 [−0.040, 0.037] — the
-    runs' seeds differ by this much without the import (−0.126 model against model), so the
-    import adds < 0.01. The lesioned rats' discovery contrast is inconclusive at this size
-    (90 % CI ±0.29, just beyond the margin; 300 trials a rat make it match, docs/real-data.md),
-    so it is only asserted not to differ;
+    and 50 cm/s against the model side's 0.25 s a step: correlation > 0.99; measured 0.9993,
+    median |difference| 0.006);
+(b) beside a run of another seed every contrast "matches" (TOST, margin 0.3; measured model −
+    rats [90 % CI]: discovery, sham 0.028 [−0.060, 0.115], lesion −0.093 [−0.267, 0.081];
+    switch, sham −0.009 [−0.048, 0.030], lesion −0.010 [−0.124, 0.104]). Model against model
+    without the import gives the same to < 0.01 (discovery, sham 0.034). With 150 trials a rat
+    the lesioned rats' discovery contrast is inconclusive (90 % CI [−0.27, 0.32], just beyond
+    the margin): 300 trials are what give this check its power;
 (c) with the effect reversed it "differs": in each sham rat every pre-discovery trial exchanges
     its tracked time window (the path its IdPhi is computed on) with a post-discovery trial
     drawn at random (a seeded Generator), the trial labels kept — the rats now deliberate after
-    discovery, not before: measured rats −0.47 against the model's 0.84, 90 % CI [1.24, 1.37],
-    "differs".
+    discovery, not before: measured rats −0.51 against the model's 1.01, model − rats 1.52
+    [90 % CI 1.43, 1.61], "differs"; the lesioned rats, untouched, still match.
 
-About 35 s on a quiet core once the model is compiled (runs 2 × 3 s, export 8 s, import 5 s,
-two comparisons 5 s each).
+39 s of CPU once the model is compiled (38 s wall at load 1, 67 s at load 3): the two runs, the
+export, the import, and two comparisons of about 6 s each.
 """
 
 import dataclasses
@@ -45,16 +46,15 @@ from hcvstr.protocol import load_protocol  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-SUBJECTS, SCALE = 10, 0.5          # 10 + 10 rats, 150 trials: power for the sham contrasts
+SUBJECTS, N_TRIALS = 10, 300      # the shipped cohort and length: power for every contrast
 STEP_S, CELL_CM, SAMPLES = 0.2, 10.0, 6
 PARAMS = CompareParams(seed=3)
 
 
 def _run(seed):
-    p = load_protocol("bett2012_spatial_reversal").shortened(
-        subjects=SUBJECTS, episodes_scale=SCALE, seed=seed)
-    n = sum(ph.episodes for ph in p.phases)
-    return run_protocol(dataclasses.replace(p, record=tuple(range(n))))
+    p = load_protocol("bett2012_spatial_reversal").shortened(subjects=SUBJECTS, seed=seed)
+    assert sum(ph.episodes for ph in p.phases) == N_TRIALS
+    return run_protocol(dataclasses.replace(p, record=tuple(range(N_TRIALS))))
 
 
 def _box(c0, c1, r0, r1, cell_m):
@@ -116,7 +116,7 @@ def _says(row):
 def test_the_import_gives_back_the_runs_trial_table(runs, imported):
     _, rats, _ = runs
     a, b = trial_table(rats), trial_table(imported)
-    assert imported.attrs["source"] == "tracking" and len(a) == len(b) == 20 * 150
+    assert imported.attrs["source"] == "tracking" and len(a) == len(b) == 2 * SUBJECTS * N_TRIALS
     for col in ("choice", "goal", "correct", "phase", "group", "subject_in_group",
                 "trial_type"):
         assert a[col].astype(str).tolist() == b[col].astype(str).tolist(), col
@@ -125,16 +125,14 @@ def test_the_import_gives_back_the_runs_trial_table(runs, imported):
     assert np.corrcoef(a["zidphi"][both], b["zidphi"][both])[0, 1] > 0.99
 
 
-def test_beside_another_seed_the_sham_contrasts_match(runs, imported):
+def test_beside_another_seed_every_contrast_matches(runs, imported):
     _, _, other = runs
     c = compare(imported, other, params=PARAMS, findings=())
     for contrast in ("discovery", "switch"):
-        row = _row(c, contrast, "sham")
-        assert row["verdict"] == "matches", (contrast, _says(row))
-        assert abs(row["difference"]) < 0.2, (contrast, _says(row))
-        # the lesioned rats: too few for a 0.3 margin on discovery at 150 trials; never differ
-        row = _row(c, contrast, "lesion")
-        assert row["verdict"] in ("matches", "inconclusive"), (contrast, _says(row))
+        for group in ("sham", "lesion"):
+            row = _row(c, contrast, group)
+            assert row["verdict"] == "matches", (contrast, group, _says(row))
+            assert abs(row["difference"]) < 0.15, (contrast, group, _says(row))
 
 
 def _swap_pre_post(ds, group="sham", seed=0):
@@ -171,3 +169,4 @@ def test_with_the_effect_reversed_the_sham_discovery_contrast_differs(runs, impo
     assert row["verdict"] == "differs", _says(row)
     assert row["rats_effect"] < 0 < row["model_effect"], _says(row)
     assert row["tost_ci_low"] > 0.3, _says(row)   # the whole interval beyond the margin
+    assert _row(c, "discovery", "lesion")["verdict"] == "matches"      # untouched
