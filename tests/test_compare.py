@@ -99,6 +99,7 @@ def test_parameters_are_checked():
         CompareParams(z_within="rat")
 
 
+@pytest.mark.slow
 def test_a_cohort_of_the_same_generator_matches(same):
     c = same
     sham = _row(c, "discovery", "sham")
@@ -113,6 +114,7 @@ def test_a_cohort_of_the_same_generator_matches(same):
     assert c.params.z_within == "subject" and c.params.vte_threshold == 0.25
 
 
+@pytest.mark.slow
 def test_a_cohort_with_the_effect_reversed_differs(reversed_):
     c = reversed_
     sham = _row(c, "discovery", "sham")

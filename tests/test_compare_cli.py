@@ -48,6 +48,7 @@ def report(files, tmp_path_factory):
     return status, out
 
 
+@pytest.mark.slow
 def test_the_report_has_every_part(report, capsys):
     status, out = report
     assert status == 0
@@ -64,6 +65,7 @@ def test_the_report_has_every_part(report, capsys):
     assert "zIdPhi z-scored within session, VTE trial when zIdPhi > 0.5" in text
 
 
+@pytest.mark.slow
 def test_the_same_definitions_are_recorded(report):
     _, out = report
     meta = json.loads((out / "comparison.json").read_text())
@@ -80,6 +82,7 @@ def test_the_same_definitions_are_recorded(report):
     assert simulated and len(sim) == 1 + 200 * len(simulated)
 
 
+@pytest.mark.slow
 def test_an_existing_report_needs_force(report, files, capsys):
     _, out = report
     before = (out / "report.md").stat().st_mtime_ns

@@ -126,6 +126,7 @@ axes.r_goal = [1.0, 2.0]
 '''
 
 
+@pytest.mark.slow
 def test_the_report_draws_and_fits_a_grid(tmp_path):
     from hcvstr.analysis.measures import trial_table
     from hcvstr.analysis.report import _Report, _step_grid_figures, _step_grid_fits

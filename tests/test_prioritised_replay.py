@@ -40,7 +40,7 @@ GOLDEN = Path(__file__).parent / "golden" / "trajectories.json"
 def _corridor():
     """Cells 0 (S), 1, 2, 3 (G) in a row; the model has seen 0→1, 1→2 (r −0.1) and 2→G (r 10)."""
     world = GridWorld(CORRIDOR, rewards={"lam": 0.0}, moves=4)
-    hc = Hippocampus(world)
+    hc = Hippocampus(world, replay_queue=True)
     for s, r, done in ((0, -0.1, False), (1, -0.1, False), (2, 10.0, True)):
         hc.observe(s, E, s + 1, r, done)
     Q = np.where(world.choosable, 0.0, -np.inf)

@@ -9,6 +9,7 @@ below 1e-7).
 """
 
 import pandas as pd
+import pytest
 from hcvstr.analysis.synthetic_lab import make_lab_sessions
 
 from hcvstr.cli import main
@@ -17,6 +18,7 @@ SHAM = "bett2012-sr-sham-vte-pre-gt-post"
 LESION = "bett2012-sr-lesion-vte-pre-eq-post"
 
 
+@pytest.mark.slow
 def test_import_and_analyze_reproduce_the_two_bett_vte_contrasts(tmp_path, capsys):
     session, _ = make_lab_sessions(tmp_path / "lab", seed=1)
     rats = tmp_path / "rats.nc"

@@ -52,6 +52,7 @@ print("ok", len(x))
 """
 
 
+@pytest.mark.slow
 def test_h5py_and_netcdf4_in_one_process_in_either_import_order(tmp_path):
     # both bundle an HDF5 library; some builds fail with "NetCDF: HDF error" depending on which
     # is imported first (Unidata/netcdf4-python#694): read NWB and write netCDF in one process,
@@ -109,6 +110,7 @@ sys.exit(main(["import", sys.argv[2], "-o", sys.argv[3]]))
 """
 
 
+@pytest.mark.slow
 def test_hcvstr_import_reads_nwb_and_writes_netcdf_after_either_library(tmp_path):
     # the importer's own process: NWB read through pynwb/h5py, the dataset written by netCDF4,
     # with netCDF4 imported first, or h5py (each in a process of its own, side by side)
