@@ -606,7 +606,9 @@ def _death(pool: ProcessPoolExecutor, workers: LocalWorkers | None, protocol: Pr
     """
     procs = dict(getattr(pool, "_processes", None) or {})
     ended = {pid: p.exitcode for pid, p in procs.items() if p.exitcode is not None}
-    if len(ended) != 1:
+    # one ended by the pool's SIGTERM may be seen before the one that died (a loaded machine):
+    # then wait for the others too, and the dead one is the one not ended by SIGTERM
+    if len(ended) != 1 or -signal.SIGTERM in ended.values():
         for p in procs.values():
             p.join(timeout=2.0)
         codes = {pid: p.exitcode for pid, p in procs.items() if p.exitcode is not None}
