@@ -309,6 +309,31 @@ def replay(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_nex
 
 
 @njit(cache=True, inline="always")
+def model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next, pred_reward, last_seen,
+                 vol, tau, gamma):
+    """The model's expected backup of a tried (s, a): Σ_k P(k|s,a)·[r_k + γ·max Q(s'_k, ·)].
+
+    A terminal outcome contributes its reward belief (:func:`terminal_belief`) and no γ term;
+    a pair with one outcome is read from its compact copy (:func:`predict`). The target of
+    :func:`replay_full`, and the one a prioritised replay's priority is measured against.
+    """
+    nxt = pred_next[s, a]
+    if nxt >= 0:
+        return pred_reward[s, a] + gamma * max_q(Q, nxt)
+    if nxt == -1:
+        return belief(pred_reward[s, a], s, a, last_seen, vol, tau)
+    acc = 0.0
+    for k in range(counts.shape[2]):
+        c = counts[s, a, k]
+        if c > 0:
+            if done_m[s, a, k]:
+                acc += c * terminal_belief(s, a, k, reward, last_seen, vol, tau)
+            else:
+                acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
+    return acc / total[s, a]
+
+
+@njit(cache=True, inline="always")
 def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pred_next,
                 pred_reward, exp_pair, n_exp, last_seen, vol, tau, alpha, gamma, rng):
     """Dyna planning with full model backups (``replay_backup = "full"``).
@@ -325,21 +350,8 @@ def replay_full(n, Q, succ, counts, total, best_slot, multi, reward, done_m, pre
         p = exp_pair[int(rng.random() * m)]
         s = p >> 3
         a = p & 7
-        nxt = pred_next[s, a]
-        if nxt >= 0:
-            target = pred_reward[s, a] + gamma * max_q(Q, nxt)
-        elif nxt == -1:
-            target = belief(pred_reward[s, a], s, a, last_seen, vol, tau)
-        else:
-            acc = 0.0
-            for k in range(counts.shape[2]):
-                c = counts[s, a, k]
-                if c > 0:
-                    if done_m[s, a, k]:
-                        acc += c * terminal_belief(s, a, k, reward, last_seen, vol, tau)
-                    else:
-                        acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
-            target = acc / total[s, a]
+        target = model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next,
+                              pred_reward, last_seen, vol, tau, gamma)
         td_update(Q, s, a, target, alpha)
 
 
@@ -434,31 +446,6 @@ def replay_plus(n, Q, succ, counts, total, best_slot, multi, reward, done_m, exp
 # ----------------------------------------------------------------------------------------------
 # Prioritised replay (replay_order = "prioritised")
 # ----------------------------------------------------------------------------------------------
-
-@njit(cache=True, inline="always")
-def model_target(s, a, Q, succ, counts, total, reward, done_m, pred_next, pred_reward, last_seen,
-                 vol, tau, gamma):
-    """The model's expected backup of a tried (s, a): Σ_k P(k|s,a)·[r_k + γ·max Q(s'_k, ·)].
-
-    A terminal outcome contributes its reward belief (:func:`terminal_belief`) and no γ term;
-    a pair with one outcome is read from its compact copy (:func:`predict`). The target of
-    :func:`replay_full`, and the one a prioritised replay's priority is measured against.
-    """
-    nxt = pred_next[s, a]
-    if nxt >= 0:
-        return pred_reward[s, a] + gamma * max_q(Q, nxt)
-    if nxt == -1:
-        return belief(pred_reward[s, a], s, a, last_seen, vol, tau)
-    acc = 0.0
-    for k in range(counts.shape[2]):
-        c = counts[s, a, k]
-        if c > 0:
-            if done_m[s, a, k]:
-                acc += c * terminal_belief(s, a, k, reward, last_seen, vol, tau)
-            else:
-                acc += c * (reward[s, a, k] + gamma * max_q(Q, succ[s, k]))
-    return acc / total[s, a]
-
 
 @njit(cache=True, inline="always")
 def _pq_before(i, j, pq_pair, pq_key):
