@@ -17,7 +17,7 @@ from __future__ import annotations
 
 # basic
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ __all__ = [
     "normalise_name",
     "world_of",
     "movers_of",
+    "index_within",
     "has_trajectories",
     "has_sweeps",
 ]
@@ -227,3 +228,17 @@ def has_sweeps(ds: xr.Dataset) -> bool:
     """Whether any recorded step holds sweep branches."""
     return (has_trajectories(ds) and "sweep_x" in ds
             and bool(np.isfinite(ds["sweep_x"].values).any()))
+
+
+def index_within(groups: Sequence[str]) -> np.ndarray:
+    """Each item's position among the items of its group so far (``subject_in_group``).
+
+    >>> index_within(["sham", "sham", "lesion", "sham"]).tolist()
+    [0, 1, 0, 2]
+    """
+    seen: dict[str, int] = {}
+    out = []
+    for g in groups:
+        out.append(seen.get(g, 0))
+        seen[g] = seen.get(g, 0) + 1
+    return np.array(out, dtype=np.int64)

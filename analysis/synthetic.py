@@ -35,7 +35,7 @@ import xarray as xr
 from hcvstr import GridWorld
 from hcvstr.worlds import DX, DY
 
-from .data import tomllib
+from .data import index_within, tomllib
 
 __all__ = ["TEMPLATES", "DEFAULT_EFFECTS", "TEMPLATE_EFFECTS", "CONTROLS", "build_dataset",
            "make_dataset", "shortest_cells"]
@@ -295,7 +295,7 @@ def build_dataset(*, protocol: str, groups: Sequence[str], phases: Sequence[str]
         data_vars[f"event_{k}"] = ("event", np.asarray(v, dtype=dtype))
     coords = {
         "subject": np.arange(n_s), "group": ("subject", np.array(groups, dtype=object)),
-        "subject_in_group": ("subject", _index_within(groups)),
+        "subject_in_group": ("subject", index_within(groups)),
         "algorithm": ("subject", np.array(algorithms or groups, dtype=object)),
         "lesion": ("subject", np.array(["hippocampus=1.0" if "lesion" in g else "none"
                                         for g in groups], dtype=object)),
@@ -317,15 +317,6 @@ def build_dataset(*, protocol: str, groups: Sequence[str], phases: Sequence[str]
                     created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     max_depth=max_depth, sweep_cert_thr=sweep_cert_thr, max_steps=200)
     return ds
-
-
-def _index_within(groups: Sequence[str]) -> np.ndarray:
-    seen: dict[str, int] = {}
-    out = []
-    for g in groups:
-        out.append(seen.get(g, 0))
-        seen[g] = seen.get(g, 0) + 1
-    return np.array(out, dtype=int)
 
 
 def _events_from_counts(counts: np.ndarray) -> dict[str, np.ndarray]:

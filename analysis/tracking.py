@@ -51,7 +51,7 @@ from hcvstr import ConfigError, __version__
 from hcvstr.protocol import _Checker, load_protocol
 
 from . import vte
-from .data import tomllib
+from .data import index_within, tomllib
 
 __all__ = ["SESSION_KEYS", "SessionFile", "Session", "load_session_file", "import_sessions",
            "read_position_csv", "read_dlc_csv", "read_sleap", "read_nwb", "read_trials_csv",
@@ -1048,7 +1048,7 @@ def _dataset(sf: SessionFile, subjects: list[str], info: Mapping[str, tuple[str,
     coords = {
         "subject": ("subject", np.arange(n_s)),
         "group": ("subject", np.array([info[s][0] for s in subjects], dtype=object)),
-        "subject_in_group": ("subject", _index_within([info[s][0] for s in subjects])),
+        "subject_in_group": ("subject", index_within([info[s][0] for s in subjects])),
         "algorithm": ("subject", np.array(["rat"] * n_s, dtype=object)),
         "lesion": ("subject", np.array([info[s][1] for s in subjects], dtype=object)),
         "subject_id": ("subject", np.array(subjects, dtype=object)),
@@ -1079,12 +1079,3 @@ def _dataset(sf: SessionFile, subjects: list[str], info: Mapping[str, tuple[str,
     }
     ds.attrs.update(attrs)
     return ds
-
-
-def _index_within(groups: Sequence[str]) -> np.ndarray:
-    seen: dict[str, int] = {}
-    out = []
-    for g in groups:
-        out.append(seen.get(g, 0))
-        seen[g] = seen.get(g, 0) + 1
-    return np.array(out, dtype=np.int64)
