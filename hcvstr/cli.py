@@ -570,13 +570,7 @@ def _analyze(args: argparse.Namespace) -> int:
     if not args.result.is_file():
         raise ConfigError(f"{args.result}: no such result file (e.g. results/tmaze_reversal.nc)")
     out = args.output
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: is a file; expected a report directory (e.g. -o report)")
-    if out.exists() and not args.force:
-        raise ConfigError(f"{out}: exists; pass --force to write the report into it")
-    from .cohort import check_writable
-
-    check_writable(out / "report.md", "a report directory that can be created (e.g. -o report)")
+    _report_dir(out, args.force)
     try:
         from hcvstr.analysis.report import write_report
     except ImportError as err:
