@@ -535,14 +535,7 @@ def read_dlc_csv(path: str | Path, *, keypoint: str = "", individual: str = "",
     parts, coords = labels["bodyparts"], labels["coords"]
     inds = labels.get("individuals", [""] * len(parts))
     names = list(dict.fromkeys(p for p in parts[1:] if p))
-    if not keypoint:
-        if len(names) != 1:
-            raise ConfigError(f"{path}: {len(names)} keypoints ({', '.join(names)}); expected "
-                              '[tracking] keypoint naming one (e.g. keypoint = "head")')
-        keypoint = names[0]
-    if keypoint not in names:
-        raise ConfigError(f"{path}: bodyparts: no keypoint {keypoint!r}; expected one of "
-                          f"{', '.join(names)} (e.g. keypoint = \"{names[0]}\")")
+    keypoint = _keypoint(path, names, keypoint, field="bodyparts", noun="keypoint")
 
     def column(coord: str) -> int:
         for k in range(1, len(parts)):
@@ -561,6 +554,23 @@ def read_dlc_csv(path: str | Path, *, keypoint: str = "", individual: str = "",
         out.append(_float_column(path, f"{keypoint}.{coord}", values, n_header + 1))
     ts = np.arange(len(body)) / float(frame_rate)
     return ts, out[0], out[1], out[2]
+
+
+def _keypoint(path: Path, names: Sequence[str], keypoint: str, *, field: str,
+              noun: str) -> str:
+    """The pose file's keypoint to track: the one named, or the file's only one."""
+    if not keypoint:
+        if len(names) != 1:
+            raise ConfigError(f"{path}: {len(names)} {noun}s ({', '.join(names)}); expected "
+                              '[tracking] keypoint naming one (e.g. keypoint = "head")')
+        return names[0]
+    if keypoint not in names:
+        if not names:
+            raise ConfigError(f"{path}: {field}: no {noun} at all; expected a file with the "
+                              f"{noun} {keypoint!r}")
+        raise ConfigError(f"{path}: {field}: no {noun} {keypoint!r}; expected one of "
+                          f"{', '.join(names)} (e.g. keypoint = \"{names[0]}\")")
+    return keypoint
 
 
 def read_sleap(path: str | Path, *, keypoint: str = "", track: int = 0,
@@ -587,14 +597,7 @@ def read_sleap(path: str | Path, *, keypoint: str = "", track: int = 0,
     except OSError as err:
         raise ConfigError(f"{path}: cannot be read as HDF5 ({err}); expected a SLEAP analysis "
                           "file") from None
-    if not keypoint:
-        if len(names) != 1:
-            raise ConfigError(f"{path}: {len(names)} nodes ({', '.join(names)}); expected "
-                              '[tracking] keypoint naming one (e.g. keypoint = "head")')
-        keypoint = names[0]
-    if keypoint not in names:
-        raise ConfigError(f"{path}: node_names: no node {keypoint!r}; expected one of "
-                          f"{', '.join(names)}")
+    keypoint = _keypoint(path, names, keypoint, field="node_names", noun="node")
     if not 0 <= track < tracks.shape[0]:
         raise ConfigError(f"{path}: no track {track}; expected 0 … {tracks.shape[0] - 1}")
     k = names.index(keypoint)
